@@ -36,7 +36,7 @@ import threading
 
 import numpy as np
 
-from ._processes import start_method as _start_method
+from .processes import start_method
 
 _SLOT_BYTES = 16 << 20  # shared memory per worker; a round moves up to this much per worker
 _MODELS_KEPT = 8  # kernel plans a worker keeps (one per model recently used)
@@ -143,7 +143,7 @@ class _Pool:
 
         self.pid = os.getpid()
         self.lock = threading.Lock()  # one call at a time: the pipes carry one request each
-        method = _start_method()
+        method = start_method()
         context = multiprocessing.get_context(method)
         if method == "forkserver":  # a no-op once the server runs (e.g. started by rnecli.batch)
             context.set_forkserver_preload(["numpy", "rnecli.dynamics", "rnecli._rnea_pool"])

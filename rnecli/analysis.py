@@ -42,10 +42,11 @@ from typing import Sequence
 import numpy as np
 
 from . import __version__
-from .dynamics import body_loads, expand_mimic, friction_torque, reduce_mimic, rnea
+from .dynamics import body_loads, expand_mimic, friction_torque, joint_friction, reduce_mimic, rnea
 from .errors import InputError
 from .model import RobotModel
 from .run import ExtraSeries
+from .streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid
 
 SCHEMA = "rnecli.report/1"
 SCHEMA_FILE = Path(__file__).with_name("report.schema.json")
@@ -313,116 +314,6 @@ def _markdown_table(header, rows):
     return out
 
 
-# ----- streaming helpers -------------------------------------------------------------------------
-
-
-class _Peak:
-    """Running maximum per column, with the time of its first occurrence."""
-
-    def __init__(self, n):
-        self.value = np.full(n, -np.inf)
-        self.time = np.full(n, np.nan)
-
-    def update(self, values, time):
-        k = np.argmax(values, axis=0)  # first occurrence within the chunk
-        best = values[k, np.arange(values.shape[1])]
-        better = best > self.value  # strictly: an equal later value keeps the earlier time
-        self.value = np.where(better, best, self.value)
-        self.time = np.where(better, time[k], self.time)
-
-
-class _FirstTime:
-    """Time of the first sample where a per-column condition holds."""
-
-    def __init__(self, n):
-        self.time = np.full(n, np.nan)
-
-    def update(self, mask, time):
-        hit = mask.any(axis=0) & np.isnan(self.time)
-        if hit.any():
-            k = np.argmax(mask, axis=0)
-            self.time = np.where(hit, time[k], self.time)
-
-
-class _Trapezoid:
-    """∫ f dt by the trapezoidal rule over a stream of chunks, carrying the last sample across edges."""
-
-    def __init__(self, n):
-        self.total = np.zeros(n)
-        self._t = None
-        self._f = None
-
-    def update(self, time, values):
-        if self._t is not None:
-            time = np.concatenate([[self._t], time])
-            values = np.concatenate([self._f[None, :], values])
-        if time.shape[0] > 1:
-            dt = np.diff(time)[:, None]
-            self.total += (0.5 * dt * (values[:-1] + values[1:])).sum(axis=0)
-        self._t, self._f = time[-1], values[-1].copy()
-
-
-class _Moments:
-    """Streaming means and co-moments of paired columns x, y (Chan et al.'s pairwise update, which
-    does not lose precision to cancellation like raw sums of squares)."""
-
-    def __init__(self, n):
-        self.n = 0
-        self.mx = np.zeros(n)
-        self.my = np.zeros(n)
-        self.sxx = np.zeros(n)
-        self.syy = np.zeros(n)
-        self.sxy = np.zeros(n)
-
-    def update(self, x, y):
-        nb = x.shape[0]
-        mxb, myb = x.mean(axis=0), y.mean(axis=0)
-        dx, dy = x - mxb, y - myb
-        sxx, syy, sxy = (dx * dx).sum(0), (dy * dy).sum(0), (dx * dy).sum(0)
-        na = self.n
-        n = na + nb
-        ddx, ddy = mxb - self.mx, myb - self.my
-        w = na * nb / n
-        self.sxx += sxx + ddx * ddx * w
-        self.syy += syy + ddy * ddy * w
-        self.sxy += sxy + ddx * ddy * w
-        self.mx += ddx * nb / n
-        self.my += ddy * nb / n
-        self.n = n
-
-    def correlation(self):
-        denom = np.sqrt(self.sxx * self.syy)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = self.sxy / denom
-        return np.where(denom > 0, np.clip(r, -1.0, 1.0), np.nan)
-
-
-class _DtHistogram:
-    """Exact counts of sample intervals at 1 ns resolution (for the median and the gap count)."""
-
-    def __init__(self):
-        self.values = np.zeros(0, dtype=np.int64)
-        self.counts = np.zeros(0, dtype=np.int64)
-
-    def update(self, dt):
-        ns = np.rint(dt * 1e9).astype(np.int64)
-        values, inverse = np.unique(np.concatenate([self.values, ns]), return_inverse=True)
-        weights = np.concatenate([self.counts, np.ones(ns.shape[0], dtype=np.int64)])
-        self.values, self.counts = values, np.bincount(inverse, weights=weights).astype(np.int64)
-
-    def median_ns(self):
-        total = int(self.counts.sum())
-        if total == 0:
-            return None
-        cumulative = np.cumsum(self.counts)
-        lo = self.values[np.searchsorted(cumulative, (total - 1) // 2 + 1)]
-        hi = self.values[np.searchsorted(cumulative, total // 2 + 1)]
-        return 0.5 * (lo + hi)
-
-    def count_above(self, threshold_ns):
-        return int(self.counts[self.values > threshold_ns].sum())
-
-
 def _finite_limit(values):
     """Limits as floats, with 0 or negative (a URDF's "no limit given") and inf meaning none."""
     values = np.asarray(values, float)
@@ -455,25 +346,25 @@ class ReportAccumulator:
         self.upper = np.asarray(model.upper[ind], float)
         self.samples = 0
         self.t0 = self.t_end = None
-        self.peak_effort = _Peak(n)
-        self.peak_velocity = _Peak(n)
-        self.max_power = _Peak(n)
-        self.min_power = _Peak(n)  # of −P
-        self.max_q = _Peak(n)
-        self.min_q = _Peak(n)  # of −q
-        self.first_effort = _FirstTime(n)
-        self.first_velocity = _FirstTime(n)
-        self.first_above = _FirstTime(n)
-        self.first_below = _FirstTime(n)
-        self.integrals = _Trapezoid(4 * n)  # τ², P, max(P, 0), outside-indicator
-        self.dt = _DtHistogram()
+        self.peak_effort = Peak(n)
+        self.peak_velocity = Peak(n)
+        self.max_power = Peak(n)
+        self.min_power = Peak(n)  # of −P
+        self.max_q = Peak(n)
+        self.min_q = Peak(n)  # of −q
+        self.first_effort = FirstTime(n)
+        self.first_velocity = FirstTime(n)
+        self.first_above = FirstTime(n)
+        self.first_below = FirstTime(n)
+        self.integrals = Trapezoid(4 * n)  # τ², P, max(P, 0), outside-indicator
+        self.dt = DtHistogram()
         self.dt_min = np.inf
         self.dt_max = -np.inf
         self.dt_max_at = None
-        self.residual_peak = _Peak(n)
+        self.residual_peak = Peak(n)
         self.residual_sq = np.zeros(n)
         self.residual_sum = np.zeros(n)
-        self.moments = _Moments(n)
+        self.moments = Moments(n)
         self.has_measured = None
         self.report: Report | None = None
 
@@ -691,8 +582,7 @@ class FrictionFit:
         tau = chunk.result.tau
         rigid = tau
         if self.options.friction:
-            qd_full = expand_mimic(model, traj.velocity, derivative=True)
-            rigid = tau - reduce_mimic(model, friction_torque(model, qd_full))
+            rigid = tau - joint_friction(model, traj.velocity)
         y = traj.effort - rigid
         qd = traj.velocity
         phi = np.stack([qd, np.sign(qd), np.ones_like(qd)], axis=2)  # (T, dof, 3)

@@ -31,9 +31,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Callable, Iterable, Iterator, Sequence
 
-from ._processes import start_method as _start_method
+from . import __version__
+from .processes import start_method
 from .errors import InputError
 from .pipeline import TorqueOptions
+from .provenance import options_record
 
 #: Trajectory files a folder input contributes (matched case-insensitively).
 BATCH_SUFFIXES = (".csv", ".mcap")
@@ -500,7 +502,7 @@ def _results_local(job: BatchJob, inputs: Sequence[str], workers: int) -> Iterat
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    method = _start_method()
+    method = start_method()
     context = multiprocessing.get_context(method)
     if method == "forkserver":  # workers forked from a server that has imported the pipeline once
         context.set_forkserver_preload(["rnecli.batch", "rnecli.run", "rnecli.analysis", "rnecli.loaders",
@@ -720,9 +722,6 @@ def make_output_dir(output_dir: str) -> None:
 
 
 def report_dict(job: BatchJob, outcome: BatchOutcome, total: int) -> dict:
-    from . import __version__
-
-    options = job.options
     return {
         "tool": "rnecli batch",
         "version": __version__,
@@ -730,13 +729,7 @@ def report_dict(job: BatchJob, outcome: BatchOutcome, total: int) -> dict:
         "params": job.params,
         "output_dir": job.output_dir,
         "extension": job.extension,
-        "options": {"gravity": [float(g) for g in options.gravity], "friction": options.friction,
-                    "wrenches": options.wrenches, "derive": options.derive, "window": options.window,
-                    "order": options.order, "degrees": options.degrees,
-                    "default_position": dict(options.default_position),
-                    "external_wrenches": [{"link": w.link, "force": [float(v) for v in w.force],
-                                           "moment": [float(v) for v in w.moment]}
-                                          for w in options.external_wrenches]},
+        "options": options_record(job.options),
         "interrupted": outcome.interrupted,
         "elapsed_s": outcome.elapsed,
         "counts": {"total": total, "ok": outcome.count(OK), "failed": outcome.failed,

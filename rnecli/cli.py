@@ -543,7 +543,8 @@ def torques(robot, trajectory, output, gravity, wrench_values, params, friction,
     import dataclasses
 
     from .loaders import load_robot
-    from .run import metadata_sidecar_path, run_torques
+    from .provenance import metadata_sidecar_path
+    from .run import run_torques
 
     click.get_current_context().meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
     csv_output = output != "-" and output.lower().endswith(".csv")
@@ -899,16 +900,13 @@ def retime_command(robot, path, output, gravity, wrench_values, params, friction
       rnecli retime arm.urdf path.csv -o traj.csv --params payload.toml --effort-scale 0.8
       rnecli torques arm.urdf path.csv --retime --acceleration-limit 10 -o torques.csv
     """
-    import json
     import time
+    from pathlib import Path
 
-    from . import __version__
     from .io import open_result_writer
-    from .io.atomic import AtomicOutput
     from .loaders import load_robot
     from .pipeline import TorqueOptions
-    from .run import file_sha256, metadata_sidecar_path
-    from pathlib import Path
+    from .provenance import base_name, file_sha256, metadata_sidecar_path, write_metadata_sidecar
 
     started = time.perf_counter()
     click.get_current_context().meta["rnecli.stdout_output"] = output == "-"
@@ -926,7 +924,7 @@ def retime_command(robot, path, output, gravity, wrench_values, params, friction
     result = _retime_from_options(model, path, options, retime_values)
     info = {"tool": "rnecli", "version": __version__, "command": "retime", "robot": Path(robot).name,
             "robot_sha256": file_sha256(robot), "path": Path(path).name,
-            "params": None if params is None else Path(params).name, "gravity": [float(g) for g in gravity],
+            "params": base_name(params), "gravity": [float(g) for g in gravity],
             "friction": friction, "duration": result.duration, "grid_size": result.grid_size,
             "toppra_return_code": result.return_code,
             **{k: v for k, v in retime_values.items()}}
@@ -936,9 +934,7 @@ def retime_command(robot, path, output, gravity, wrench_values, params, friction
         # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
         writer.write({"time": t.time, "position": t.position, "velocity": t.velocity,
                       "acceleration": t.acceleration, "effort": result.effort})
-    if output != "-" and Path(output).suffix.lower() == ".csv":
-        with AtomicOutput(metadata_sidecar_path(output)) as handle:
-            handle.write((json.dumps(info, indent=2) + "\n").encode())
+    write_metadata_sidecar(output, info)
     if not quiet:
         _print_retime_summary(model, result, time.perf_counter() - started)
         if output != "-":

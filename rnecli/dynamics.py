@@ -659,6 +659,13 @@ def friction_torque(model: RobotModel, qd_full: np.ndarray) -> np.ndarray:
     return model.damping * qd_full + model.friction * np.sign(qd_full)
 
 
+def joint_friction(model: RobotModel, qd: np.ndarray) -> np.ndarray:
+    """(T, dof) friction of the independent joints at independent-joint velocities ``qd`` (T, dof): every
+    moving joint's viscous and Coulomb friction (:func:`friction_torque`), a mimic joint's acting on its
+    master through its multiplier."""
+    return reduce_mimic(model, friction_torque(model, expand_mimic(model, qd, derivative=True)))
+
+
 def body_loads(model: RobotModel, wrenches: Sequence[ExternalWrench], T: int):
     """Sum external wrenches into per-body (T, n, 3) force and moment arrays, body coordinates.
 

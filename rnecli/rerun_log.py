@@ -46,7 +46,7 @@ from typing import Callable
 
 import numpy as np
 
-from .dynamics import expand_mimic, friction_torque, inverse_dynamics, joint_transforms, reduce_mimic
+from .dynamics import expand_mimic, inverse_dynamics, joint_friction, joint_transforms
 from .errors import InputError
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions
@@ -402,8 +402,7 @@ class RerunRecorder:
             series["measured_effort"] = trajectory.effort
             series["residual"] = trajectory.effort - chunk.result.tau
         if self.options.friction:
-            qd_full = expand_mimic(model, trajectory.velocity[keep], derivative=True)
-            series["friction"] = reduce_mimic(model, friction_torque(model, qd_full))
+            series["friction"] = joint_friction(model, trajectory.velocity[keep])
         for quantity, values in series.items():
             if values is None:
                 continue
@@ -520,24 +519,19 @@ class RerunRecorder:
                elapsed: float = 0.0) -> None:
         """Record one in-memory result (e.g. a retimed trajectory and its torques) and finish:
         for commands that do not stream through ``run_torques``."""
-        from . import __version__
-        from .run import RunInfo, RunSummary, file_sha256
+        from .provenance import run_info
+        from .streaming import Peak
+        from .run import RunSummary
 
         self.on_chunk(chunk)
         model, options = self.model, self.options
         time = chunk.trajectory.time
-        tau = np.abs(chunk.result.tau)
-        k = np.argmax(tau, axis=0)
-        info = RunInfo(tool="rnecli", version=__version__, robot=self.robot_path.name,
-                       robot_sha256=file_sha256(self.robot_path), trajectory=str(trajectory_name),
-                       gravity=[float(g) for g in options.gravity], friction=options.friction,
-                       derivatives=derivatives,
-                       external_wrenches=[{"link": w.link, "force": list(map(float, np.ravel(w.force))),
-                                           "moment": list(map(float, np.ravel(w.moment)))}
-                                          for w in options.external_wrenches])
+        peak = Peak(model.dof)
+        peak.update(np.abs(chunk.result.tau), time)
+        info = run_info(self.robot_path, str(trajectory_name), options, derivatives)
         self.finish(RunSummary(output=str(self.path), samples=int(time.size), duration=float(time[-1] - time[0]),
-                               joint_names=model.independent_names, peak_abs_effort=tau[k, np.arange(model.dof)],
-                               peak_time=time[k], info=info, elapsed=elapsed))
+                               joint_names=model.independent_names, peak_abs_effort=peak.value,
+                               peak_time=peak.time, info=info, elapsed=elapsed))
 
     def description(self) -> str:
         """One line for the command's report on stderr."""

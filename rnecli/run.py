@@ -6,49 +6,20 @@ results atomically; it returns a :class:`RunSummary`. The CLI (and batch mode) c
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time as _time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
-from . import __version__
 from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
-from .io.atomic import AtomicOutput
 from .loaders import load_robot
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, torque_chunks
-
-
-def file_sha256(path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-@dataclass
-class RunInfo:
-    """What a result file was computed from and how (written as the output's metadata)."""
-
-    tool: str
-    version: str
-    robot: str
-    robot_sha256: str
-    trajectory: str
-    gravity: list
-    friction: bool
-    derivatives: str
-    params: str | None = None
-    external_wrenches: list = field(default_factory=list)
-
-    def as_dict(self) -> dict:
-        return asdict(self)
+from .provenance import RunInfo, run_info, write_metadata_sidecar
+from .streaming import Peak
 
 
 @dataclass
@@ -87,7 +58,8 @@ class ExtraSeries:
 
 
 def derivative_label(chunk: TorqueChunk, given_velocity: bool, given_acceleration: bool, options: TorqueOptions) -> str:
-    method = options.derive + (f" (window {options.window}, order {options.order})" if options.derive == "savgol" else "")
+    savgol = f" (window {options.window}, order {options.order})" if options.derive == "savgol" else ""
+    method = options.derive + savgol
     if given_velocity and given_acceleration:
         return "given in the input"
     if given_velocity:
@@ -146,8 +118,7 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         yield first
         yield from chunks
 
-    peak = np.zeros(model.dof)
-    peak_time = np.zeros(model.dof)
+    peak = Peak(model.dof, value=0.0, time=0.0)  # |τ| ≥ 0: an all-zero joint peaks at 0 "at" t = 0
     samples = 0
     t0 = t_end = None
     info = None
@@ -156,15 +127,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         for chunk in torque_chunks(model, all_chunks(), options):
             if writer is None:
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
-                info = RunInfo(
-                    tool="rnecli", version=__version__, robot=Path(str(robot_path)).name,
-                    robot_sha256=file_sha256(robot_path), trajectory=Path(str(trajectory_path)).name,
-                    gravity=[float(g) for g in options.gravity], friction=options.friction,
-                    derivatives=derivative_label(chunk, given_velocity, given_acceleration, options),
-                    params=None if params is None else Path(str(params)).name,
-                    external_wrenches=[{"link": w.link, "force": list(map(float, np.ravel(w.force))),
-                                        "moment": list(map(float, np.ravel(w.moment)))}
-                                       for w in options.external_wrenches])
+                info = run_info(robot_path, Path(str(trajectory_path)).name, options,
+                                derivative_label(chunk, given_velocity, given_acceleration, options), params=params)
                 opened = open_result_writer(output_path, model.independent_names,
                                             quantities=("position", "velocity", "acceleration", "effort"),
                                             extra=tuple(e.name for e in extra_series),
@@ -178,12 +142,7 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
             for extra in extra_series:
                 mapping[extra.name] = extra.compute(model, chunk, options)
             writer.write(mapping)
-            tau = np.abs(chunk.result.tau)
-            k = np.argmax(tau, axis=0)
-            chunk_peak = tau[k, np.arange(model.dof)]
-            better = chunk_peak > peak
-            peak = np.where(better, chunk_peak, peak)
-            peak_time = np.where(better, chunk.trajectory.time[k], peak_time)
+            peak.update(np.abs(chunk.result.tau), chunk.trajectory.time)
             samples += chunk.trajectory.n_samples
             t0 = chunk.trajectory.time[0] if t0 is None else t0
             t_end = chunk.trajectory.time[-1]
@@ -194,10 +153,9 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
             writer.__exit__(type(error), error, error.__traceback__)
         raise
     writer.__exit__(None, None, None)
-    if str(output_path) != "-":
-        write_metadata_sidecar(output_path, info)
+    write_metadata_sidecar(output_path, info.as_dict())
     summary = RunSummary(output=str(output_path), samples=samples, duration=float(t_end - t0),
-                         joint_names=model.independent_names, peak_abs_effort=peak, peak_time=peak_time,
+                         joint_names=model.independent_names, peak_abs_effort=peak.value, peak_time=peak.time,
                          info=info, elapsed=_time.perf_counter() - started)
     read_stats = first.metadata.get("read_stats")
     if read_stats is not None:
@@ -208,15 +166,3 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     for observer in observers:
         observer.finish(summary)
     return summary
-
-
-def metadata_sidecar_path(output_path) -> Path:
-    """A CSV result's metadata goes beside it: ``out.csv`` → ``out.csv.meta.json``."""
-    return Path(str(output_path) + ".meta.json")
-
-
-def write_metadata_sidecar(output_path, info: RunInfo) -> None:
-    if Path(str(output_path)).suffix.lower() != ".csv":
-        return
-    with AtomicOutput(metadata_sidecar_path(output_path)) as handle:
-        handle.write((json.dumps(info.as_dict(), indent=2) + "\n").encode())

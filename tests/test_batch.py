@@ -20,6 +20,7 @@ import pytest
 from click.testing import CliRunner
 
 from rnecli import batch
+from rnecli.processes import start_method
 from rnecli.cli import main
 from rnecli.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED, InputError
 
@@ -430,7 +431,7 @@ def test_workers_from_a_multithreaded_parent(logs, tmp_path):
     thread = threading.Thread(target=stop.wait, daemon=True)
     thread.start()
     try:
-        assert batch._start_method() == "forkserver"
+        assert start_method() == "forkserver"
         job = batch.BatchJob(robot=str(ROBOT), output_dir=str(tmp_path / "out"))
         inputs = [str(logs / "a_positions.csv"), str(logs / "b_full.csv")]
         outcome = batch.run_batch(job, inputs, workers=2)

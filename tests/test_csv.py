@@ -16,7 +16,8 @@ from rnecli.io import open_result_writer, read_trajectory_chunks
 from rnecli.io.atomic import AtomicOutput
 from rnecli.io.csv import CsvResultWriter, read_csv_chunks, read_csv_trajectory
 from rnecli.pipeline import TorqueOptions
-from rnecli.run import metadata_sidecar_path, run_torques
+from rnecli.provenance import metadata_sidecar_path
+from rnecli.run import run_torques
 
 
 def write(tmp_path, name, text):

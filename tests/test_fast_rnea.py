@@ -190,7 +190,7 @@ def test_processes_started_from_forkserver_when_threads_run(fresh_pools):
     helper = threading.Thread(target=stop.wait)
     helper.start()
     try:
-        assert fresh_pools._start_method() == "forkserver"
+        assert fresh_pools.start_method() == "forkserver"
         model = load_robot("sample_data/torso_two_arms.urdf")
         rng = np.random.default_rng(5)
         q, qd, qdd = _random_motion(rng, 3000, model.n_joints)

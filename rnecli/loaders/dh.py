@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import JointSpec, LinkSpec, RobotDescription
-from ._toml import inertia_matrix, number, read_toml, vector
+from .toml_values import inertia_matrix, number, read_toml, vector
 
 _JOINT_KEYS = {"name", "type", "a", "alpha", "d", "offset", "theta", "mass", "com", "inertia", "damping",
                "friction", "armature", "effort", "velocity", "acceleration", "lower", "upper"}

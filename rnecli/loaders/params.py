@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import JointSpec, LinkSpec, RobotDescription
-from ._toml import inertia_matrix, number, read_toml, vector
+from .toml_values import inertia_matrix, number, read_toml, vector
 
 JOINT_FIELDS = ("damping", "friction", "armature", "effort", "velocity", "acceleration", "lower", "upper")
 LINK_FIELDS = ("mass", "com", "inertia")

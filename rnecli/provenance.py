@@ -1,0 +1,97 @@
+"""What a result was computed from and how: the run's provenance, built in one place.
+
+Every output that records its origin (a CSV's ``.meta.json`` sidecar, an MCAP's ``rnecli`` metadata
+record, a Rerun recording's summary, batch's ``report.json``, ``retime``'s sidecar) takes it from here,
+so they cannot disagree. Names of files are base names (a result moved with its inputs still reads
+right); the robot file is identified by its SHA-256 as well.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import __version__
+
+
+def file_sha256(path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def base_name(path) -> str | None:
+    """The file name of ``path`` (None stays None)."""
+    return None if path is None else Path(str(path)).name
+
+
+def wrench_records(wrenches: Sequence) -> list[dict]:
+    """Constant external loads (:class:`~rnecli.dynamics.ExternalWrench`) as JSON-ready dicts."""
+    return [{"link": w.link, "force": [float(v) for v in np.ravel(w.force)],
+             "moment": [float(v) for v in np.ravel(w.moment)]} for w in wrenches]
+
+
+@dataclass
+class RunInfo:
+    """What a result file was computed from and how (written as the output's metadata)."""
+
+    tool: str
+    version: str
+    robot: str
+    robot_sha256: str
+    trajectory: str
+    gravity: list
+    friction: bool
+    derivatives: str
+    params: str | None = None
+    external_wrenches: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, params=None) -> RunInfo:
+    """The provenance of one torque run; ``options`` is the run's :class:`~rnecli.pipeline.TorqueOptions`."""
+    return RunInfo(tool="rnecli", version=__version__, robot=Path(str(robot_path)).name,
+                   robot_sha256=file_sha256(robot_path), trajectory=str(trajectory_name),
+                   gravity=[float(g) for g in options.gravity], friction=options.friction,
+                   derivatives=derivatives, params=base_name(params),
+                   external_wrenches=wrench_records(options.external_wrenches))
+
+
+def options_record(options) -> dict:
+    """Every field of a :class:`~rnecli.pipeline.TorqueOptions` that changes a result, JSON-ready."""
+    return {"gravity": [float(g) for g in options.gravity], "friction": options.friction,
+            "wrenches": options.wrenches, "derive": options.derive, "window": options.window,
+            "order": options.order, "degrees": options.degrees,
+            "default_position": dict(options.default_position),
+            "external_wrenches": wrench_records(options.external_wrenches)}
+
+
+def metadata_sidecar_path(output_path) -> Path:
+    """A CSV result's metadata goes beside it: ``out.csv`` → ``out.csv.meta.json``."""
+    return Path(str(output_path) + ".meta.json")
+
+
+def has_sidecar(output_path) -> bool:
+    """Whether ``output_path`` gets a metadata sidecar: CSV files do (MCAP keeps its metadata inside;
+    standard output has nowhere beside it)."""
+    return str(output_path) != "-" and Path(str(output_path)).suffix.lower() == ".csv"
+
+
+def write_metadata_sidecar(output_path, record: dict[str, Any]) -> None:
+    """Write ``record`` as ``OUTPUT.meta.json`` (atomically) when the output is a CSV file."""
+    from .io.atomic import AtomicOutput
+
+    if not has_sidecar(output_path):
+        return
+    with AtomicOutput(metadata_sidecar_path(output_path)) as handle:
+        handle.write((json.dumps(record, indent=2) + "\n").encode())

@@ -1,0 +1,116 @@
+"""Statistics of a stream of chunks, exact across chunk edges: what a run accumulates without keeping it.
+
+Each takes per-chunk arrays, (T, n) per column, with the chunk's sample times (T,) s, and keeps O(n)
+state, so a report over a log of any length needs no more memory than one chunk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Peak:
+    """Running maximum per column, with the time of its first occurrence."""
+
+    def __init__(self, n, *, value=-np.inf, time=np.nan):
+        self.value = np.full(n, value, dtype=float)
+        self.time = np.full(n, time, dtype=float)
+
+    def update(self, values, time):
+        k = np.argmax(values, axis=0)  # first occurrence within the chunk
+        best = values[k, np.arange(values.shape[1])]
+        better = best > self.value  # strictly: an equal later value keeps the earlier time
+        self.value = np.where(better, best, self.value)
+        self.time = np.where(better, time[k], self.time)
+
+
+class FirstTime:
+    """Time of the first sample where a per-column condition holds."""
+
+    def __init__(self, n):
+        self.time = np.full(n, np.nan)
+
+    def update(self, mask, time):
+        hit = mask.any(axis=0) & np.isnan(self.time)
+        if hit.any():
+            k = np.argmax(mask, axis=0)
+            self.time = np.where(hit, time[k], self.time)
+
+
+class Trapezoid:
+    """∫ f dt by the trapezoidal rule over a stream of chunks, carrying the last sample across edges."""
+
+    def __init__(self, n):
+        self.total = np.zeros(n)
+        self._t = None
+        self._f = None
+
+    def update(self, time, values):
+        if self._t is not None:
+            time = np.concatenate([[self._t], time])
+            values = np.concatenate([self._f[None, :], values])
+        if time.shape[0] > 1:
+            dt = np.diff(time)[:, None]
+            self.total += (0.5 * dt * (values[:-1] + values[1:])).sum(axis=0)
+        self._t, self._f = time[-1], values[-1].copy()
+
+
+class Moments:
+    """Streaming means and co-moments of paired columns x, y (Chan et al.'s pairwise update, which
+    does not lose precision to cancellation like raw sums of squares)."""
+
+    def __init__(self, n):
+        self.n = 0
+        self.mx = np.zeros(n)
+        self.my = np.zeros(n)
+        self.sxx = np.zeros(n)
+        self.syy = np.zeros(n)
+        self.sxy = np.zeros(n)
+
+    def update(self, x, y):
+        nb = x.shape[0]
+        mxb, myb = x.mean(axis=0), y.mean(axis=0)
+        dx, dy = x - mxb, y - myb
+        sxx, syy, sxy = (dx * dx).sum(0), (dy * dy).sum(0), (dx * dy).sum(0)
+        na = self.n
+        n = na + nb
+        ddx, ddy = mxb - self.mx, myb - self.my
+        w = na * nb / n
+        self.sxx += sxx + ddx * ddx * w
+        self.syy += syy + ddy * ddy * w
+        self.sxy += sxy + ddx * ddy * w
+        self.mx += ddx * nb / n
+        self.my += ddy * nb / n
+        self.n = n
+
+    def correlation(self):
+        denom = np.sqrt(self.sxx * self.syy)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = self.sxy / denom
+        return np.where(denom > 0, np.clip(r, -1.0, 1.0), np.nan)
+
+
+class DtHistogram:
+    """Exact counts of sample intervals at 1 ns resolution (for the median and the gap count)."""
+
+    def __init__(self):
+        self.values = np.zeros(0, dtype=np.int64)
+        self.counts = np.zeros(0, dtype=np.int64)
+
+    def update(self, dt):
+        ns = np.rint(dt * 1e9).astype(np.int64)
+        values, inverse = np.unique(np.concatenate([self.values, ns]), return_inverse=True)
+        weights = np.concatenate([self.counts, np.ones(ns.shape[0], dtype=np.int64)])
+        self.values, self.counts = values, np.bincount(inverse, weights=weights).astype(np.int64)
+
+    def median_ns(self):
+        total = int(self.counts.sum())
+        if total == 0:
+            return None
+        cumulative = np.cumsum(self.counts)
+        lo = self.values[np.searchsorted(cumulative, (total - 1) // 2 + 1)]
+        hi = self.values[np.searchsorted(cumulative, total // 2 + 1)]
+        return 0.5 * (lo + hi)
+
+    def count_above(self, threshold_ns):
+        return int(self.counts[self.values > threshold_ns].sum())
