@@ -94,7 +94,7 @@ _ELAPSED = re.compile(r"(\d+(\.\d+)?) ?(s|ms)\b(?=[^\n]*(in|elapsed|took|files/s
 
 
 def _mask_text(text: str, tmp: str) -> str:
-    text = text.replace(tmp, "<TMP>")
+    text = text.replace(tmp, "<TMP>").replace(str(ROOT), "<ROOT>")  # the same in any checkout
     text = _UUID.sub("<UUID>", text)
     # "2501 samples in 0.41 s" and the like: the figure is a clock reading, not a result.
     text = re.sub(r"\bin \d+(\.\d+)? ?s\b", "in <T> s", text)
