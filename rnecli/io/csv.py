@@ -12,16 +12,19 @@ round-trip form, so reading the file back gives the same float64 values bit for 
 from __future__ import annotations
 
 import csv as pycsv
-from typing import Iterator
+from typing import IO, TYPE_CHECKING, Iterator
 
 import numpy as np
 
+from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
 from ..trajectory import Trajectory, check_finite, check_time
 from .atomic import AtomicOutput
 
+if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
+
 QUANTITIES = ("position", "velocity", "acceleration", "effort")
-DEFAULT_CHUNK_ROWS = 65536
 
 
 def parse_header(columns, source, *, require_time=True):
@@ -97,7 +100,17 @@ def read_header(path) -> list[str]:
     return [h.strip() for h in header]
 
 
-def read_csv_chunks(path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, require_time: bool = True,
+def _batch_column(batch, name: str, source, first_row: int) -> np.ndarray:
+    """Column ``name`` of a parsed record batch as float64; an empty cell is an error naming its row."""
+    values = batch.column(name)
+    if values.null_count:
+        bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
+        raise InputError(source, f"row {first_row + bad}, column '{name}'",
+                         "expected a finite number, got an empty or NaN cell")
+    return values.to_numpy(zero_copy_only=False)
+
+
+def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
                     joint_names=None) -> Iterator[Trajectory]:
     """Yield the trajectory in a CSV file as consecutive :class:`Trajectory` chunks.
 
@@ -168,20 +181,12 @@ def read_csv_chunks(path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, require_time:
         rows = batch.num_rows
         if rows == 0:
             continue
-
-        def column(name):
-            values = batch.column(name)
-            if values.null_count:
-                bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
-                raise InputError(source, f"row {first_row + bad}, column '{name}'", "expected a finite number, got an empty or NaN cell")
-            return values.to_numpy(zero_copy_only=False)
-
         if time_column:
-            time = column(time_column)
+            time = _batch_column(batch, time_column, source, first_row)
             check_time(time, source, first_row=first_row, column=time_column)
             if last_time is not None and not time[0] > last_time:
-                raise InputError(source, f"row {first_row}, column '{time_column}'",
-                                 f"expected strictly increasing time, got {float(time[0])!r} after {float(last_time)!r}")
+                raise InputError(source, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
+                                 f"time, got {float(time[0])!r} after {float(last_time)!r}")
             last_time = time[-1]
         else:
             time = np.arange(first_row - 2, first_row - 2 + rows, dtype=float)
@@ -190,7 +195,7 @@ def read_csv_chunks(path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, require_time:
             if quantity == "position" or present[quantity]:
                 values = np.empty((rows, len(joints)))  # (T, 0) when the file has none of the joints wanted
                 for k, joint in enumerate(joints):
-                    values[:, k] = column(layout[quantity][joint])
+                    values[:, k] = _batch_column(batch, layout[quantity][joint], source, first_row)
                 check_finite(values, [layout[quantity][j] for j in joints], source, None, first_row=first_row)
                 series[quantity] = values
         first_row += rows
@@ -265,8 +270,8 @@ class CsvResultWriter:
                                       wrenches=wrenches)
         self.threads = max(1, int(threads))
         self._output = AtomicOutput(path)
-        self._handle = None
-        self._pool = None
+        self._handle: IO[bytes] | None = None  # from __enter__
+        self._pool: ThreadPoolExecutor | None = None  # the formatting threads, from __enter__
         self.rows = 0
 
     def __enter__(self):
@@ -314,6 +319,8 @@ class CsvResultWriter:
                 values = chunk[kind]
                 arrays += [np.ascontiguousarray(values[:, j, k]) for j in range(values.shape[1]) for k in range(3)]
         batch = pa.RecordBatch.from_arrays(arrays, schema=self._schema)
+        if self._pool is None:
+            raise RuntimeError("CsvResultWriter.write() outside its with block")
         self._pending.append(self._pool.submit(self._format, batch))
         while len(self._pending) > self.threads:
             self._write_oldest()
@@ -321,6 +328,7 @@ class CsvResultWriter:
 
     def _write_oldest(self) -> None:
         text = self._pending.popleft().result()  # re-raises a formatting error in the caller's thread
+        assert self._handle is not None  # set by __enter__, like the pending texts
         self._handle.write(text)
 
     def __exit__(self, exc_type, exc, tb):

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -186,7 +186,11 @@ def generic_joint_state_decoder(msgdef: str = JOINT_STATE_MSGDEF, schema_name: s
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
-    return DecoderFactory().decoder_for("cdr", Schema(id=1, name=schema_name, encoding="ros2msg", data=msgdef.encode()))
+    decoder = DecoderFactory().decoder_for("cdr", Schema(id=1, name=schema_name, encoding="ros2msg",
+                                                         data=msgdef.encode()))
+    if decoder is None:  # mcap-ros2-support decodes every ros2msg schema: not expected to happen
+        raise ValueError(f"mcap-ros2-support has no CDR decoder for {schema_name}")
+    return decoder
 
 
 def decode_joint_states(buffer, offsets, lengths, *, generic: Callable | None = None,
@@ -290,7 +294,10 @@ class _CdrBuilder:
         return offset
 
 
-def _split_stamp(stamp_ns: np.ndarray):
+def split_stamp(stamp_ns) -> tuple[np.ndarray, np.ndarray]:
+    """``builtin_interfaces/Time`` fields of int64 nanosecond stamps: (sec ``<i4``, nanosec ``<u4``),
+    nanosec in [0, 10⁹) also for stamps before the epoch (floor division). Raises ``ValueError``
+    for a stamp whose seconds do not fit in int32."""
     stamp_ns = np.asarray(stamp_ns, np.int64)
     sec, nanosec = np.divmod(stamp_ns, 1_000_000_000)
     if np.any((sec < -2**31) | (sec >= 2**31)):
@@ -305,7 +312,7 @@ def fill_messages(out: np.ndarray, stamp_ns, columns, *, template=None) -> np.nd
     n = out.shape[0]
     if template is not None:
         out[:] = np.frombuffer(bytes(template), np.uint8)
-    sec, nanosec = _split_stamp(stamp_ns)
+    sec, nanosec = split_stamp(stamp_ns)
     out[:, 4:8] = sec.view(np.uint8).reshape(n, 4)
     out[:, 8:12] = nanosec.view(np.uint8).reshape(n, 4)
     for offset, values in columns:
@@ -361,7 +368,7 @@ def encode_wrench_stamped(stamp_ns, frame_id: str, force, torque) -> np.ndarray:
 
 # ----- JSON ---------------------------------------------------------------------------------------
 
-JOINT_STATE_JSONSCHEMA = {
+JOINT_STATE_JSONSCHEMA: dict[str, Any] = {
     "title": JOINT_STATE,
     "description": "sensor_msgs/msg/JointState as JSON: positions (rad or m), velocities (rad/s or m/s), "
                    "efforts (N·m or N)",
@@ -376,7 +383,7 @@ JOINT_STATE_JSONSCHEMA = {
         "effort": {"type": "array", "items": {"type": "number"}},
     },
 }
-WRENCH_STAMPED_JSONSCHEMA = {
+WRENCH_STAMPED_JSONSCHEMA: dict[str, Any] = {
     "title": WRENCH_STAMPED,
     "description": "geometry_msgs/msg/WrenchStamped as JSON: force (N) and torque (N·m) in header.frame_id",
     "type": "object",
@@ -389,7 +396,7 @@ WRENCH_STAMPED_JSONSCHEMA = {
 
 
 def _json_stamps(stamp_ns):
-    sec, nanosec = _split_stamp(stamp_ns)
+    sec, nanosec = split_stamp(stamp_ns)
     return sec.tolist(), nanosec.tolist()
 
 
