@@ -1,0 +1,248 @@
+"""Torque results to MCAP: :class:`McapResultWriter`, the MCAP counterpart of ``CsvResultWriter``.
+
+It writes profile ``ros2`` files (``sensor_msgs/msg/JointState`` with effort = computed τ, optional
+``geometry_msgs/msg/WrenchStamped`` per joint, measured effort), or JSON with a jsonschema, so that
+Foxglove, PlotJuggler, ``ros2 bag play`` and Rerun open it as plain JointState. CDR records are laid
+out directly from a row template (one row = one sample's messages on every channel); the file
+layer is :mod:`.writer`. Units: τ in N·m or N, force in N, moment in N·m, stamps int64 ns.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from typing import Union
+
+import numpy as np
+
+from ... import __version__
+from ...defaults import MCAP_FORMAT, MCAP_FORMATS, MEASURED_EFFORT_TOPIC, OUTPUT_TOPIC, WRENCH_TOPIC_PREFIX
+from ...errors import InputError
+from ..atomic import AtomicOutput
+from ..jointstate import (JOINT_STATE, JOINT_STATE_JSONSCHEMA, JOINT_STATE_MSGDEF, WRENCH_STAMPED,
+                          WRENCH_STAMPED_JSONSCHEMA, WRENCH_STAMPED_MSGDEF, encode_joint_states_json,
+                          encode_wrench_stamped_json, joint_state_template, split_stamp, wrench_stamped_template)
+from .records import OP_MESSAGE, McapSource
+from .writer import McapFileWriter, batch_records, layout_records
+
+# The ros2 profile requires channel metadata 'offered_qos_profiles' (YAML, as rosbag2 writes it): a
+# reliable, volatile publisher with no deadline/lifespan, which `ros2 bag play` re-creates.
+_INFINITE = "\n    sec: 9223372036\n    nsec: 854775807"
+ROS2_QOS_PROFILES = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:" + _INFINITE +
+                     "\n  lifespan:" + _INFINITE + "\n  liveliness: 1\n  liveliness_lease_duration:" + _INFINITE +
+                     "\n  avoid_ros_namespace_conventions: false")
+
+
+#: A channel of the output: "effort", "measured_effort", an extra series' name, or ("wrench", joint).
+ChannelKey = Union[str, tuple[str, str]]
+
+
+def _topic_part(name: str) -> str:
+    """A joint or series name as a topic name part: ROS 2 topics allow only [A-Za-z0-9_/]."""
+    import re
+    return re.sub(r"[^A-Za-z0-9_/]", "_", name).strip("/") or "_"
+
+
+class McapResultWriter:
+    """Write result chunks to an MCAP file atomically (same interface as ``CsvResultWriter``).
+
+    Topics: ``output_topic`` (JointState: name, position, velocity as used, effort = computed τ);
+    ``/rnecli/measured_effort`` when chunks carry ``measured_effort``; ``/rnecli/wrench/<joint>``
+    (WrenchStamped, frame id = the joint's child link) with wrenches; ``/rnecli/<extra>`` for each
+    extra series (JointState with the series as effort). Times: ``time_ns`` when the chunk has it
+    (the input's stamps), else ``round(time · 10⁹)``. ``copy_input``: an MCAP whose channels are
+    copied in as well. ``format``: ``cdr`` (ROS 2) or ``json`` (JSON with a jsonschema).
+    """
+
+    def __init__(self, path, joint_names, *, quantities=("position", "velocity", "acceleration", "effort"),
+                 extra=(), wrenches=False, metadata=None, output_topic: str = OUTPUT_TOPIC,
+                 format: str = MCAP_FORMAT, copy_input=None, frames=None, salvage: bool = False,
+                 chunk_bytes: int = 1 << 20, **_ignored):
+        if format not in MCAP_FORMATS:
+            raise ValueError("format must be 'cdr' or 'json'")
+        self.path = path
+        self.joint_names = tuple(joint_names)
+        self.extra = tuple(extra)
+        self.wrenches = wrenches
+        self.metadata = dict(metadata or {})
+        self.output_topic = output_topic or OUTPUT_TOPIC
+        self.format = format
+        self.copy_input = copy_input
+        self.salvage = salvage
+        self.frames = dict(frames or {})
+        self.chunk_bytes = chunk_bytes
+        self._output = AtomicOutput(path)
+        self._file: McapFileWriter | None = None
+        self._channels: dict[ChannelKey, int] = {}  # channel ids, registered with the first chunk
+        self._layout: tuple | None = None  # the CDR row layout, made with the first chunk
+        self._buffer: np.ndarray | None = None
+        self.rows = 0
+
+    @property
+    def _writer(self) -> McapFileWriter:
+        if self._file is None:
+            raise RuntimeError("McapResultWriter: use it in a with block")
+        return self._file
+
+    def __enter__(self):
+        if str(self.path) == "-":
+            raise InputError("-", None, "MCAP output cannot go to standard output (give a file name)")
+        handle = self._output.__enter__()
+        self._file = McapFileWriter(handle, chunk_bytes=self.chunk_bytes)
+        self._file.start("ros2" if self.format == "cdr" else "", f"rnecli {__version__}")
+        if self.metadata:
+            self._file.add_metadata("rnecli", {k: v if isinstance(v, str) else json.dumps(v)
+                                               for k, v in self.metadata.items()})
+        return self
+
+    def _register(self, measured: bool):
+        f = self._writer
+        if self.format == "cdr":
+            joint_schema = f.add_schema(JOINT_STATE, "ros2msg", JOINT_STATE_MSGDEF.encode())
+            wrench_schema = (f.add_schema(WRENCH_STAMPED, "ros2msg", WRENCH_STAMPED_MSGDEF.encode())
+                             if self.wrenches else 0)
+        else:
+            joint_schema = f.add_schema(JOINT_STATE, "jsonschema", json.dumps(JOINT_STATE_JSONSCHEMA).encode())
+            wrench_schema = (f.add_schema(WRENCH_STAMPED, "jsonschema", json.dumps(WRENCH_STAMPED_JSONSCHEMA).encode())
+                             if self.wrenches else 0)
+        encoding = self.format
+        metadata = {"offered_qos_profiles": ROS2_QOS_PROFILES} if self.format == "cdr" else {}
+
+        def channel(topic, schema):
+            return f.add_channel(topic, encoding, schema, metadata)
+        channels: dict[ChannelKey, int] = {"effort": channel(self.output_topic, joint_schema)}
+        if measured:
+            channels["measured_effort"] = channel(MEASURED_EFFORT_TOPIC, joint_schema)
+        for name in self.extra:
+            channels[name] = channel(f"/rnecli/{_topic_part(name)}", joint_schema)
+        if self.wrenches:
+            for joint in self.joint_names:
+                channels[("wrench", joint)] = channel(WRENCH_TOPIC_PREFIX + _topic_part(joint), wrench_schema)
+        self._channels = channels
+
+    def write(self, chunk) -> None:
+        time_ns = chunk.get("time_ns")
+        if time_ns is None:
+            time_ns = np.round(np.asarray(chunk["time"], float) * 1e9).astype(np.int64)
+        if np.any(time_ns < 0):
+            raise InputError(str(self.path), None, "MCAP log times cannot be negative (the trajectory's time "
+                             "starts before 0 s)")
+        if not self._channels:
+            self._register("measured_effort" in chunk and chunk["measured_effort"] is not None)
+        if self.format == "cdr":
+            self._writer.write_records(*self._cdr_records(chunk, time_ns))
+            self.rows += len(time_ns)
+            return
+        joint_state, wrench = encode_joint_states_json, encode_wrench_stamped_json
+        names, q, qd = self.joint_names, chunk["position"], chunk["velocity"]
+        blocks = [(self._channels["effort"], joint_state(time_ns, names, q, qd, chunk["effort"]))]
+        if "measured_effort" in self._channels:
+            blocks.append((self._channels["measured_effort"],
+                           joint_state(time_ns, names, q, qd, chunk["measured_effort"])))
+        for name in self.extra:
+            blocks.append((self._channels[name], joint_state(time_ns, names, q, qd, chunk[name])))
+        if self.wrenches:
+            for j, joint in enumerate(names):
+                blocks.append((self._channels[("wrench", joint)], wrench(time_ns, self.frames.get(joint, ""),
+                                                                         chunk["force"][:, j], chunk["moment"][:, j])))
+        records, channel, times, offsets = layout_records(blocks, time_ns, self.rows)
+        self._writer.write_records(records, channel, times, offsets)
+        self.rows += len(time_ns)
+
+    def _cdr_layout(self, chunk):
+        """Each sample's records side by side in one row: the row's template bytes, a structured
+        dtype naming the varying fields of the row (at their unaligned byte offsets), and the blocks
+        [(column, channel, [(field, chunk → (n, k) values)])]. Fixed for the whole file."""
+        names = self.joint_names
+        have_velocity = chunk.get("velocity") is not None
+        specs = [(self._channels["effort"], "effort")]
+        if "measured_effort" in self._channels:
+            specs.append((self._channels["measured_effort"], "measured_effort"))
+        specs += [(self._channels[name], name) for name in self.extra]
+        messages = []  # (channel, template, [(offset in payload, shape, chunk → values)])
+        for channel_id, key in specs:
+            template, (p, v, e) = joint_state_template(names, (True, have_velocity, True))
+            fields = [(p, len(names), lambda c: c["position"]), (e, len(names), lambda c, key=key: c[key])]
+            if have_velocity:
+                fields.append((v, len(names), lambda c: c["velocity"]))
+            messages.append((channel_id, template, fields))
+        if self.wrenches:
+            for j, joint in enumerate(names):
+                template, offset = wrench_stamped_template(self.frames.get(joint, ""))
+                fields = [(offset, 6, lambda c, j=j: np.concatenate([c["force"][:, j], c["moment"][:, j]], axis=1))]
+                messages.append((self._channels[("wrench", joint)], template, fields))
+        row, blocks = bytearray(), []
+        dtype = {"names": [], "formats": [], "offsets": []}
+
+        def field(name, fmt, offset):
+            dtype["names"].append(name)
+            dtype["formats"].append(fmt)
+            dtype["offsets"].append(offset)
+            return name
+        for k, (channel_id, template, fields) in enumerate(messages):
+            column = len(row)
+            row += struct.pack("<BQH", OP_MESSAGE, 22 + len(template), channel_id) + b"\0" * 20 + template
+            field(f"seq{k}", "<u4", column + 11)
+            field(f"log{k}", "<u8", column + 15)
+            field(f"pub{k}", "<u8", column + 23)
+            field(f"sec{k}", "<i4", column + 31 + 4)
+            field(f"nsec{k}", "<u4", column + 31 + 8)
+            values = [(field(f"v{k}_{i}", ("<f8", (size,)), column + 31 + offset), get)
+                      for i, (offset, size, get) in enumerate(fields)]
+            blocks.append((column, channel_id, k, values))
+        dtype["itemsize"] = len(row)
+        return bytes(row), np.dtype(dtype), blocks
+
+    def _cdr_records(self, chunk, time_ns):
+        """Message records of a chunk, laid out directly: the row template broadcast into a reused
+        buffer, then the varying fields written through a structured view of it."""
+        if self._layout is None:
+            self._layout = self._cdr_layout(chunk)
+        row_template, dtype, blocks = self._layout
+        n, S, K = len(time_ns), len(row_template), len(blocks)
+        if self._buffer is None or self._buffer.size < n * S:
+            self._buffer = np.empty(n * S, np.uint8)  # reused from chunk to chunk (no page faults)
+        records = self._buffer[:n * S]
+        records.reshape(n, S)[:] = np.frombuffer(row_template, np.uint8)
+        rows = records.view(dtype)
+        sequence = (self.rows + np.arange(n)) % (1 << 32)
+        sec, nanosec = split_stamp(time_ns)
+        for _, _, k, values in blocks:
+            rows[f"seq{k}"] = sequence
+            rows[f"log{k}"] = time_ns
+            rows[f"pub{k}"] = time_ns
+            rows[f"sec{k}"] = sec
+            rows[f"nsec{k}"] = nanosec
+            for name, get in values:
+                rows[name] = get(chunk)
+        columns = np.array([b[0] for b in blocks], np.int64)
+        offsets = (np.arange(n, dtype=np.int64)[:, None] * S + columns[None, :]).reshape(-1)
+        channel = np.tile(np.array([b[1] for b in blocks], np.int64), n)
+        return records, channel, np.repeat(np.asarray(time_ns, np.int64), K), offsets
+
+    def _copy(self):
+        """Copy every schema, channel and message of ``copy_input`` in (channel ids renumbered)."""
+        source = McapSource(self.copy_input, salvage=self.salvage)
+        f = self._writer
+        schema_map = {sid: f.add_schema(s.name, s.encoding, s.data) for sid, s in sorted(source.schemas.items())}
+        channel_map = {cid: f.add_channel(c.topic, c.message_encoding, schema_map.get(c.schema_id, 0), c.metadata)
+                       for cid, c in sorted(source.channels.items())}
+        for batch in source.batches(None):
+            known = np.isin(batch.channel_id, list(channel_map))
+            if not known.all():
+                raise InputError(source.path, None, "a message refers to a channel that is not defined")
+            f.write_records(*batch_records(batch, channel_map))
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            if exc_type is None:
+                if not self._channels:
+                    self._register(False)
+                if self.copy_input is not None:
+                    self._copy()
+                self._writer.finish()
+        except BaseException as error:
+            self._output.__exit__(type(error), error, error.__traceback__)
+            raise
+        self._output.__exit__(exc_type, exc, tb)
+        return False
