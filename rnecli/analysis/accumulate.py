@@ -1,0 +1,215 @@
+"""The report accumulator: a run observer that builds the :class:`~rnecli.analysis.report.Report`
+in one pass over the chunks, in O(dof) memory, so a log far larger than memory is summarised.
+
+Integrals use the trapezoidal rule over every interval between consecutive samples, chunk edges
+included, so the figures do not depend on how the file was chunked (up to floating-point rounding).
+
+Definitions (all per independent joint, SI units; τ in N·m or N, q̇ in rad/s or m/s):
+
+* peak |τ|, peak |q̇|: the largest absolute sample, with the time of its first occurrence.
+* RMS τ: the time-weighted root mean square ``sqrt(∫τ² dt / duration)`` (the figure that sets motor
+  heating); with a single sample, ``|τ|``.
+* mechanical power ``P = τ·q̇`` (W): ``max_power`` is its largest value (delivered), ``min_power`` its
+  smallest (absorbed, negative); positive work ``∫max(P, 0) dt`` and net work ``∫P dt`` (J).
+* time outside position limits (s): the trapezoidal integral of the indicator ``q < lower or
+  q > upper``: an interval between two samples counts fully when both are outside, half when one is.
+* a limit is exceeded when ``|τ| > effort_margin · effort limit``, ``|q̇| > velocity_margin ·
+  velocity limit``, or ``q < lower`` / ``q > upper`` at some sample (strict inequalities; an
+  infinite limit is never exceeded).
+* sample intervals ``dt``: min and max exactly, median at 1 ns resolution; a gap is an interval
+  longer than :data:`GAP_FACTOR` × median.
+* residuals (when the input has measured effort): measured − computed effort, sample RMS, mean,
+  peak |r|, and the Pearson correlation of measured with computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..defaults import EFFORT_MARGIN, VELOCITY_MARGIN
+from ..errors import InputError
+from ..model import RobotModel
+from ..streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid
+from .report import JointReport, Report, ResidualReport, Violation, finite_or_none
+
+GAP_FACTOR = 1.5  # an interval longer than 1.5 × the median dt is a gap (a dropped sample gives 2×)
+
+
+def _finite_limit(values):
+    """Limits as floats, with 0 or negative (a URDF's "no limit given") and inf meaning none."""
+    values = np.asarray(values, float)
+    return np.where(np.isfinite(values) & (values > 0), values, np.inf)
+
+
+class ReportAccumulator:
+    """Run observer that builds a :class:`Report` in one pass, O(dof) memory.
+
+    ``effort_margin``/``velocity_margin``: the fraction of each limit above which it counts as
+    exceeded (1.0 = the limit itself). After the run, ``self.report`` holds the :class:`Report`.
+    """
+
+    def __init__(self, model: RobotModel, *, effort_margin: float = EFFORT_MARGIN,
+                 velocity_margin: float = VELOCITY_MARGIN):
+        if not effort_margin > 0 or not velocity_margin > 0:
+            raise ValueError("margins must be > 0")
+        self.model = model
+        self.effort_margin = float(effort_margin)
+        self.velocity_margin = float(velocity_margin)
+        ind = model.independent
+        n = model.dof
+        self.names = model.independent_names
+        self.prismatic = model.is_prismatic[ind]
+        self.effort_limit = _finite_limit(model.effort_limit[ind])
+        self.velocity_limit = _finite_limit(model.velocity_limit[ind])
+        self.lower = np.asarray(model.lower[ind], float)
+        self.upper = np.asarray(model.upper[ind], float)
+        self.samples = 0
+        self.t0: float | None = None  # s, the first and the last sample's time
+        self.t_end: float | None = None
+        self.peak_effort = Peak(n)
+        self.peak_velocity = Peak(n)
+        self.max_power = Peak(n)
+        self.min_power = Peak(n)  # of −P
+        self.max_q = Peak(n)
+        self.min_q = Peak(n)  # of −q
+        self.first_effort = FirstTime(n)
+        self.first_velocity = FirstTime(n)
+        self.first_above = FirstTime(n)
+        self.first_below = FirstTime(n)
+        self.integrals = Trapezoid(4 * n)  # τ², P, max(P, 0), outside-indicator
+        self.dt = DtHistogram()
+        self.dt_min = np.inf
+        self.dt_max = -np.inf
+        self.dt_max_at: float | None = None
+        self.residual_peak = Peak(n)
+        self.residual_sq = np.zeros(n)
+        self.residual_sum = np.zeros(n)
+        self.moments = Moments(n)
+        self.has_measured: bool | None = None  # decided by the first chunk
+        self.report: Report | None = None
+
+    def on_chunk(self, chunk) -> None:
+        traj = chunk.trajectory
+        t = np.asarray(traj.time, float)
+        tau = chunk.result.tau
+        q, qd = traj.position, traj.velocity
+        n = self.model.dof
+        if self.t0 is None:
+            self.t0 = float(t[0])
+            self.has_measured = traj.effort is not None
+        # Sample intervals, the one across the chunk edge included.
+        edge = t if self.t_end is None else np.concatenate([[self.t_end], t])
+        if edge.shape[0] > 1:
+            dt = np.diff(edge)
+            self.dt.update(dt)
+            k = int(np.argmax(dt))
+            if dt[k] > self.dt_max:
+                self.dt_max, self.dt_max_at = float(dt[k]), float(edge[k])
+            self.dt_min = min(self.dt_min, float(dt.min()))
+        self.t_end = float(t[-1])
+        self.samples += t.shape[0]
+
+        abs_tau, abs_qd = np.abs(tau), np.abs(qd)
+        power = tau * qd  # W
+        self.peak_effort.update(abs_tau, t)
+        self.peak_velocity.update(abs_qd, t)
+        self.max_power.update(power, t)
+        self.min_power.update(-power, t)
+        self.max_q.update(q, t)
+        self.min_q.update(-q, t)
+        self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
+        self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
+        above, below = q > self.upper, q < self.lower
+        self.first_above.update(above, t)
+        self.first_below.update(below, t)
+        stacked = np.empty((t.shape[0], 4 * n))
+        stacked[:, :n] = tau * tau
+        stacked[:, n:2 * n] = power
+        stacked[:, 2 * n:3 * n] = np.maximum(power, 0.0)
+        stacked[:, 3 * n:] = above | below
+        self.integrals.update(t, stacked)
+
+        if self.has_measured and traj.effort is not None:
+            residual = traj.effort - tau
+            self.residual_peak.update(np.abs(residual), t)
+            self.residual_sq += (residual * residual).sum(axis=0)
+            self.residual_sum += residual.sum(axis=0)
+            self.moments.update(traj.effort, tau)
+        else:
+            self.has_measured = False
+
+    def finish(self, summary=None) -> Report:
+        t0, t_end = self.t0, self.t_end
+        if t0 is None or t_end is None:
+            raise InputError(None, None, "no samples")
+        n = self.model.dof
+        duration = t_end - t0
+        integral = self.integrals.total
+        if duration > 0:
+            rms = np.sqrt(integral[:n] / duration)
+        else:
+            rms = self.peak_effort.value.copy()  # one sample: |τ|
+        with np.errstate(invalid="ignore", divide="ignore"):
+            effort_pct = 100.0 * self.peak_effort.value / self.effort_limit
+            velocity_pct = 100.0 * self.peak_velocity.value / self.velocity_limit
+        joints = []
+        for j, name in enumerate(self.names):
+            joints.append(JointReport(
+                name=name, effort_unit="N" if self.prismatic[j] else "N·m",
+                position_unit="m" if self.prismatic[j] else "rad",
+                peak_abs_effort=float(self.peak_effort.value[j]), peak_effort_time_s=float(self.peak_effort.time[j]),
+                rms_effort=float(rms[j]), effort_limit=finite_or_none(self.effort_limit[j]),
+                peak_effort_percent=finite_or_none(effort_pct[j]),
+                peak_abs_velocity=float(self.peak_velocity.value[j]),
+                peak_velocity_time_s=float(self.peak_velocity.time[j]),
+                velocity_limit=finite_or_none(self.velocity_limit[j]),
+                peak_velocity_percent=finite_or_none(velocity_pct[j]),
+                lower_limit=finite_or_none(self.lower[j]), upper_limit=finite_or_none(self.upper[j]),
+                time_outside_position_limits_s=float(integral[3 * n + j]),
+                max_power_W=float(self.max_power.value[j]), max_power_time_s=float(self.max_power.time[j]),
+                min_power_W=float(-self.min_power.value[j]), min_power_time_s=float(self.min_power.time[j]),
+                positive_work_J=float(integral[2 * n + j]), net_work_J=float(integral[n + j])))
+
+        violations = []
+        for j, name in enumerate(self.names):
+            if not np.isnan(self.first_effort.time[j]):
+                violations.append(Violation(name, "effort", float(self.peak_effort.value[j]),
+                                            float(self.effort_limit[j]),
+                                            float(self.effort_margin * self.effort_limit[j]),
+                                            float(self.first_effort.time[j]), float(self.peak_effort.time[j])))
+            if not np.isnan(self.first_velocity.time[j]):
+                violations.append(Violation(name, "velocity", float(self.peak_velocity.value[j]),
+                                            float(self.velocity_limit[j]),
+                                            float(self.velocity_margin * self.velocity_limit[j]),
+                                            float(self.first_velocity.time[j]), float(self.peak_velocity.time[j])))
+            for first, peak, sign, bound in ((self.first_below, self.min_q, -1.0, self.lower[j]),
+                                             (self.first_above, self.max_q, 1.0, self.upper[j])):
+                if not np.isnan(first.time[j]):
+                    violations.append(Violation(name, "position", float(sign * peak.value[j]), float(bound),
+                                                float(bound), float(first.time[j]), float(peak.time[j])))
+        violations.sort(key=lambda v: (v.first_time_s, self.names.index(v.joint)))
+
+        residuals = None
+        if self.has_measured:
+            count = self.samples
+            corr = self.moments.correlation()
+            residuals = [ResidualReport(name, float(np.sqrt(self.residual_sq[j] / count)),
+                                        float(self.residual_sum[j] / count), float(self.residual_peak.value[j]),
+                                        float(self.residual_peak.time[j]), finite_or_none(corr[j]))
+                         for j, name in enumerate(self.names)]
+
+        median = self.dt.median_ns()
+        info = getattr(summary, "info", None)
+        self.report = Report(
+            robot=getattr(info, "robot", "") or "", trajectory=getattr(info, "trajectory", "") or "",
+            output=getattr(summary, "output", "") or "", samples=self.samples, duration_s=float(duration),
+            time_start_s=t0, time_end_s=t_end,
+            dt_min_s=None if median is None else self.dt_min,
+            dt_median_s=None if median is None else median * 1e-9,
+            dt_max_s=None if median is None else self.dt_max, dt_max_at_s=self.dt_max_at,
+            gap_threshold_s=None if median is None else GAP_FACTOR * median * 1e-9,
+            gap_count=0 if median is None else self.dt.count_above(GAP_FACTOR * median),
+            mass_moved_kg=float(self.model.mass.sum()), effort_margin=self.effort_margin,
+            velocity_margin=self.velocity_margin, joints=joints, violations=violations, residuals=residuals,
+            elapsed_s=getattr(summary, "elapsed", None))
+        return self.report
