@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 from rnecli.loaders import load_robot  # noqa: E402
 from rnecli.pipeline import TorqueOptions  # noqa: E402
-from rnecli.rerun_log import RerunRecorder  # noqa: E402
+from rnecli.recording import RerunRecorder  # noqa: E402
 from rnecli.run import run_torques  # noqa: E402
 from rnecli.trajectory import Trajectory  # noqa: E402
 

@@ -137,7 +137,7 @@ def run_cli(*args):
 
 
 def verify_with_rerun_cli(path):
-    from rnecli.rerun_log import viewer_executable
+    from rnecli.recording import viewer_executable
     exe = viewer_executable()
     if exe is None:
         pytest.skip("no rerun executable")
@@ -351,7 +351,7 @@ def test_rerun_wrenches_needs_a_recording(tmp_path):
 
 
 def test_rerun_is_imported_only_for_a_recording():
-    code = ("import sys, rnecli.cli, rnecli.run, rnecli.rerun_log; "
+    code = ("import sys, rnecli.cli, rnecli.run, rnecli.recording; "
             "print(any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)})
@@ -361,7 +361,7 @@ def test_rerun_is_imported_only_for_a_recording():
 def test_record_one_in_memory_result(tmp_path):
     """``RerunRecorder.record``: for commands (retime) that compute one result in memory."""
     from rnecli.pipeline import TorqueOptions, compute_torques
-    from rnecli.rerun_log import RerunRecorder
+    from rnecli.recording import RerunRecorder
     from rnecli.trajectory import Trajectory
 
     model = load_robot(SAMPLES / "planar_2link.urdf")
@@ -385,12 +385,12 @@ def test_spawn_viewer_that_exits_at_once(tmp_path, monkeypatch):
     any work, nothing written."""
     import rerun
 
-    import rnecli.rerun_log as rerun_log
+    import rnecli.recording.viewer as viewer
 
     monkeypatch.setenv("DISPLAY", ":99")
     monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.setattr(rerun, "spawn", lambda **kwargs: None)
-    monkeypatch.setattr(rerun_log, "_port_open", lambda port: False)
+    monkeypatch.setattr(viewer, "port_open", lambda port: False)
     out = tmp_path / "out.csv"
     result = run_cli("torques", SAMPLES / "planar_2link.urdf", SAMPLES / "planar_2link_trajectory.csv",
                      "-o", out, "--spawn", "--rerun", tmp_path / "also.rrd")
