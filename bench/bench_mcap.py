@@ -92,7 +92,7 @@ def run_baseline(source: Path, output: Path) -> float:
     stamps, q, qd, effort = [], [], [], []
     with open(source, "rb") as handle:
         reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-        for _, _, message, value in reader.iter_decoded_messages(topics=["/joint_states"]):
+        for _, _, _message, value in reader.iter_decoded_messages(topics=["/joint_states"]):
             index = [value.name.index(j) for j in JOINTS]  # match by name in every message
             stamps.append(value.header.stamp.sec * 10**9 + value.header.stamp.nanosec)
             q.append([value.position[k] for k in index])
@@ -139,7 +139,8 @@ def main() -> None:
     parser.add_argument("--messages", type=int, default=100_000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-baseline", action="store_true", help="time only rnecli")
-    parser.add_argument("--folder", type=Path, default=None, help="where to put the files (default: a temporary folder)")
+    parser.add_argument("--folder", type=Path, default=None,
+                        help="where to put the files (default: a temporary folder)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as temporary:
         folder = args.folder or Path(temporary)
@@ -162,7 +163,8 @@ def main() -> None:
             started = time.perf_counter()
             run_torques(ROBOT, source, folder / "ours_inprocess.mcap", model=model)
             inside.append(time.perf_counter() - started)
-        print(f"  of which run_torques in process (no start-up, robot loaded): median {statistics.median(inside):.3f} s "
+        print("  of which run_torques in process (no start-up, robot loaded): "
+              f"median {statistics.median(inside):.3f} s "
               f"({1e6 * statistics.median(inside) / args.messages:.2f} µs/message)")
         if args.no_baseline:
             return
@@ -170,7 +172,8 @@ def main() -> None:
         base_time = statistics.median(base)
         print(f"baseline (mcap-ros2-support per message): median {base_time:.3f} s "
               f"({1e6 * base_time / args.messages:.2f} µs/message)")
-        print(f"speed-up: {base_time / ours_time:.1f}×; max |τ difference| {check_same(folder / 'ours.mcap', folder / 'baseline.mcap'):.3g} N·m")
+        difference = check_same(folder / "ours.mcap", folder / "baseline.mcap")
+        print(f"speed-up: {base_time / ours_time:.1f}×; max |τ difference| {difference:.3g} N·m")
 
 
 if __name__ == "__main__":

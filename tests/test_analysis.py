@@ -189,7 +189,8 @@ def test_streaming_report_equals_whole_file_and_identities():
         acc = ReportAccumulator(model)
         acc.on_chunk(chunk_of(model, tt, qq, vv, aa, options))
         kinetic, potential = energies(model, qq, vv)
-        return sum(j.net_work_J for j in acc.finish().joints) - (kinetic[-1] + potential[-1] - kinetic[0] - potential[0])
+        work = sum(j.net_work_J for j in acc.finish().joints)
+        return work - (kinetic[-1] + potential[-1] - kinetic[0] - potential[0])
     coarse, fine = work_error(4001), work_error(8001)
     assert abs(coarse) < 1e-4  # J, of ≈ 19 J exchanged
     assert coarse / fine == pytest.approx(4.0, rel=0.01)

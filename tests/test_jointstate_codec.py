@@ -14,7 +14,9 @@ WRENCH_ENCODE = serialize_dynamic(js.WRENCH_STAMPED, js.WRENCH_STAMPED_MSGDEF)[j
 
 def message(rng, names, *, velocity=True, effort=True, frame_id="", stamp=None):
     sec, nanosec = stamp if stamp is not None else (int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9)))
-    values = lambda: (rng.normal(size=len(names)) * 10.0 ** rng.integers(-300, 300, size=len(names))).tolist()
+
+    def values():
+        return (rng.normal(size=len(names)) * 10.0 ** rng.integers(-300, 300, size=len(names))).tolist()
     return {"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": frame_id}, "name": list(names),
             "position": values(), "velocity": values() if velocity else [], "effort": values() if effort else []}
 
@@ -108,7 +110,8 @@ def test_encoder_is_byte_identical_to_mcap_ros2(velocity, effort):
     n = 30
     stamp = rng.integers(-10**12, 2**31 * 10**9 - 1, size=n)
     q, qd, tau = (rng.normal(size=(n, 4)) for _ in range(3))
-    ours = js.encode_joint_states(stamp, names, q, qd if velocity else None, tau if effort else None, frame_id="base_link")
+    ours = js.encode_joint_states(stamp, names, q, qd if velocity else None, tau if effort else None,
+                                  frame_id="base_link")
     for i in range(n):
         sec, nanosec = divmod(int(stamp[i]), 10**9)
         reference = ENCODE({"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": "base_link"},

@@ -40,7 +40,8 @@ def sample_motion(name="arm7_trajectory.csv", samples=SAMPLES):
 def write_csv(path, stamps, position, effort=None):
     """The CSV equivalent of an MCAP input: time = seconds from the first stamp, as rnecli computes it."""
     time = (stamps - stamps[0]) / 1e9
-    header = ["time"] + [f"position/{j}" for j in JOINTS] + ([f"effort/{j}" for j in JOINTS] if effort is not None else [])
+    header = (["time"] + [f"position/{j}" for j in JOINTS]
+              + ([f"effort/{j}" for j in JOINTS] if effort is not None else []))
     with open(path, "w") as handle:
         handle.write(",".join(header) + "\n")
         for i in range(len(time)):
@@ -86,7 +87,7 @@ def decoded(path):
     out = {}
     with open(path, "rb") as handle:
         reader = make_reader(handle, decoder_factories=[DecoderFactory()], validate_crcs=True)
-        for schema, channel, message, value in reader.iter_decoded_messages(log_time_order=True):
+        for _schema, channel, message, value in reader.iter_decoded_messages(log_time_order=True):
             out.setdefault(channel.topic, []).append((message, value))
         summary = reader.get_summary()
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
@@ -164,7 +165,7 @@ def test_output_with_measured_effort_wrenches_and_custom_topic(tmp_path):
     assert len(topics["/tau"]) == 200
     from rnecli.loaders import load_robot
     model = load_robot(ROBOT)
-    for j, joint in enumerate(JOINTS):
+    for joint in JOINTS:
         wrenches = topics[f"/rnecli/wrench/{joint}"]
         assert len(wrenches) == 200
         assert {v.header.frame_id for _, v in wrenches} == {model.link_names[model.joint_names.index(joint)]}
@@ -191,7 +192,8 @@ def test_json_input_schemaless_and_foxglove_give_the_same_torques(tmp_path):
             with open(path, "wb") as handle:
                 writer = McapWriter(handle)
                 writer.start()
-                schema = writer.register_schema("foxglove.JointStates", "jsonschema", b"{}") if kind == "foxglove" else 0
+                schema = (writer.register_schema("foxglove.JointStates", "jsonschema", b"{}")
+                          if kind == "foxglove" else 0)
                 channel = writer.register_channel("/j", "json", schema)
                 for i, ns in enumerate(stamps):
                     if kind == "json":
@@ -199,7 +201,8 @@ def test_json_input_schemaless_and_foxglove_give_the_same_torques(tmp_path):
                                 "position": position[i, ::-1].tolist(), "velocity": [], "effort": []}
                     else:
                         body = {"timestamp": {"sec": int(ns) // 10**9, "nsec": int(ns) % 10**9},
-                                "joints": [{"name": j, "position": float(position[i, k])} for k, j in enumerate(JOINTS)]}
+                                "joints": [{"name": j, "position": float(position[i, k])}
+                                           for k, j in enumerate(JOINTS)]}
                     writer.add_message(channel, ns, json.dumps(body).encode(), ns)
                 writer.finish()
         variants[kind] = run_torques(ROBOT, path, tmp_path / f"{kind}.csv")
@@ -240,7 +243,8 @@ def test_rerun_accepts_the_output(tmp_path, messy):
     folder, _, _ = messy
     run_torques(ROBOT, folder / "in.mcap", tmp_path / "out.mcap", writer_options={"copy_input": folder / "in.mcap"})
     rerun = _rerun_cli()
-    result = subprocess.run([rerun, "mcap", "info", str(tmp_path / "out.mcap")], capture_output=True, text=True, timeout=60)
+    result = subprocess.run([rerun, "mcap", "info", str(tmp_path / "out.mcap")], capture_output=True, text=True,
+                            timeout=60)
     assert result.returncode == 0, result.stderr
     assert "/rnecli/joint_states" in result.stdout and "/joint_states" in result.stdout
 
@@ -334,7 +338,8 @@ def _write_other(path, *, joint_names=JOINTS, extra_topic=True, joint_topic=True
             schema = writer.register_msgdef(JOINT_STATE, JOINT_STATE_MSGDEF)
             for i in range(5):
                 writer.write_message("/joint_states", schema, {"header": {"stamp": stamp(10**9 + i), "frame_id": ""},
-                                                               "name": list(joint_names), "position": [0.1] * len(joint_names),
+                                                               "name": list(joint_names),
+                                                               "position": [0.1] * len(joint_names),
                                                                "velocity": [], "effort": []}, log_time=10 + i)
         writer.finish()
 
@@ -382,7 +387,8 @@ def test_cli_absolute_time_and_options(tmp_path, messy):
     assert result.exit_code == 0, result.output
     assert "warning: dropped 1 exact duplicate" in result.output
     assert np.array_equal(csv_table(tmp_path / "abs.csv")["time"], stamps / 1e9)
-    result = runner.invoke(main, ["torques", str(ROBOT), str(folder / "in.csv"), "-o", str(tmp_path / "x.csv"), "--copy-input"])
+    result = runner.invoke(main, ["torques", str(ROBOT), str(folder / "in.csv"), "-o", str(tmp_path / "x.csv"),
+                                  "--copy-input"])
     assert result.exit_code == 2 and "--copy-input" in result.output
     result = runner.invoke(main, ["torques", str(ROBOT), str(folder / "in.mcap"), "-o", str(tmp_path / "o.mcap"),
                                   "--output-topic", "/effort", "--copy-input", "--format", "cdr", "-q"])
@@ -410,8 +416,8 @@ def test_other_file_layouts_read_the_same(tmp_path, messy, layout):
         ids = {}
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             if channel.topic not in ids:
-                ids[channel.topic] = writer.register_channel(channel.topic, channel.message_encoding,
-                                                             writer.register_schema(schema.name, schema.encoding, schema.data))
+                schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.topic] = writer.register_channel(channel.topic, channel.message_encoding, schema_id)
             writer.add_message(ids[channel.topic], message.log_time, message.data, message.publish_time)
         writer.finish()
     run_torques(ROBOT, path, tmp_path / "out.csv")
@@ -465,7 +471,8 @@ def test_own_output_from_a_csv_reads_back_without_a_zero_stamp_warning(tmp_path)
     A zero stamp with a different log time still is."""
     runner = CliRunner()
     bag = tmp_path / "bag.mcap"
-    assert runner.invoke(main, ["torques", str(ROBOT), str(DATA / "arm7_trajectory.csv"), "-o", str(bag)]).exit_code == 0
+    made = runner.invoke(main, ["torques", str(ROBOT), str(DATA / "arm7_trajectory.csv"), "-o", str(bag)])
+    assert made.exit_code == 0
     again = runner.invoke(main, ["torques", str(ROBOT), str(bag), "-o", str(tmp_path / "again.csv")])
     assert again.exit_code == 0 and "warning" not in again.stderr, again.stderr
     stamps, position, _ = sample_motion(samples=20)

@@ -380,6 +380,35 @@ def test_record_one_in_memory_result(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["one.rrd"]
 
 
+def test_recording_file_gets_a_new_files_permissions(tmp_path):
+    """The .rrd goes through io.atomic.AtomicPath: written under a temporary name (0o600 while it is
+    written), then renamed into place with the permissions any new file gets (0o666 less the umask)."""
+    from rnecli.io.atomic import AtomicPath
+
+    old = os.umask(0o027)
+    try:
+        rrd = tmp_path / "perm.rrd"
+        result = run_cli("torques", SAMPLES / "planar_2link.urdf", SAMPLES / "planar_2link_trajectory.csv",
+                         "-o", tmp_path / "out.csv", "--rerun", rrd, "-q")
+        assert result.exit_code == 0, result.stderr
+        assert rrd.stat().st_mode & 0o777 == 0o640
+        with AtomicPath(tmp_path / "kept.bin") as temporary:
+            assert temporary.path.parent == tmp_path and temporary.path.name.endswith(".partial")
+            temporary.path.write_bytes(b"x")
+        kept = tmp_path / "kept.bin"
+        assert kept.read_bytes() == b"x" and kept.stat().st_mode & 0o777 == 0o640
+        with pytest.raises(RuntimeError):
+            with AtomicPath(tmp_path / "lost.bin") as temporary:
+                temporary.path.write_bytes(b"x")
+                raise RuntimeError("the writer failed")
+        discarded = AtomicPath(tmp_path / "never.bin")
+        discarded.discard()
+        discarded.commit()  # the first of commit/discard wins
+    finally:
+        os.umask(old)
+    assert sorted(os.listdir(tmp_path)) == ["kept.bin", "out.csv", "out.csv.meta.json", "perm.rrd"]
+
+
 def test_spawn_viewer_that_exits_at_once(tmp_path, monkeypatch):
     """A display is set but the viewer dies on start (e.g. no X server there): a clear message before
     any work, nothing written."""
