@@ -47,7 +47,8 @@ def main():
     options = TorqueOptions()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "out.csv"
-        for label, recorder_args in (("no recording", None), ("--rerun", {}), ("--rerun --rerun-decimate 10", {"decimate": 10})):
+        runs = (("no recording", None), ("--rerun", {}), ("--rerun --rerun-decimate 10", {"decimate": 10}))
+        for label, recorder_args in runs:
             rrd = Path(folder) / "out.rrd"
             started = time.perf_counter()
             if recorder_args is None:
