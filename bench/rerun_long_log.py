@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 from rnecli.loaders import load_robot  # noqa: E402
 from rnecli.pipeline import TorqueOptions  # noqa: E402
-from rnecli.rerun_log import RerunRecorder  # noqa: E402
+from rnecli.recording import RerunRecorder  # noqa: E402
 from rnecli.run import run_torques  # noqa: E402
 from rnecli.trajectory import Trajectory  # noqa: E402
 
@@ -47,7 +47,8 @@ def main():
     options = TorqueOptions()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "out.csv"
-        for label, recorder_args in (("no recording", None), ("--rerun", {}), ("--rerun --rerun-decimate 10", {"decimate": 10})):
+        runs = (("no recording", None), ("--rerun", {}), ("--rerun --rerun-decimate 10", {"decimate": 10}))
+        for label, recorder_args in runs:
             rrd = Path(folder) / "out.rrd"
             started = time.perf_counter()
             if recorder_args is None:

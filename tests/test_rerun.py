@@ -137,7 +137,7 @@ def run_cli(*args):
 
 
 def verify_with_rerun_cli(path):
-    from rnecli.rerun_log import viewer_executable
+    from rnecli.recording import viewer_executable
     exe = viewer_executable()
     if exe is None:
         pytest.skip("no rerun executable")
@@ -351,7 +351,7 @@ def test_rerun_wrenches_needs_a_recording(tmp_path):
 
 
 def test_rerun_is_imported_only_for_a_recording():
-    code = ("import sys, rnecli.cli, rnecli.run, rnecli.rerun_log; "
+    code = ("import sys, rnecli.cli, rnecli.run, rnecli.recording; "
             "print(any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)})
@@ -361,7 +361,7 @@ def test_rerun_is_imported_only_for_a_recording():
 def test_record_one_in_memory_result(tmp_path):
     """``RerunRecorder.record``: for commands (retime) that compute one result in memory."""
     from rnecli.pipeline import TorqueOptions, compute_torques
-    from rnecli.rerun_log import RerunRecorder
+    from rnecli.recording import RerunRecorder
     from rnecli.trajectory import Trajectory
 
     model = load_robot(SAMPLES / "planar_2link.urdf")
@@ -380,17 +380,46 @@ def test_record_one_in_memory_result(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["one.rrd"]
 
 
+def test_recording_file_gets_a_new_files_permissions(tmp_path):
+    """The .rrd goes through io.atomic.AtomicPath: written under a temporary name (0o600 while it is
+    written), then renamed into place with the permissions any new file gets (0o666 less the umask)."""
+    from rnecli.io.atomic import AtomicPath
+
+    old = os.umask(0o027)
+    try:
+        rrd = tmp_path / "perm.rrd"
+        result = run_cli("torques", SAMPLES / "planar_2link.urdf", SAMPLES / "planar_2link_trajectory.csv",
+                         "-o", tmp_path / "out.csv", "--rerun", rrd, "-q")
+        assert result.exit_code == 0, result.stderr
+        assert rrd.stat().st_mode & 0o777 == 0o640
+        with AtomicPath(tmp_path / "kept.bin") as temporary:
+            assert temporary.path.parent == tmp_path and temporary.path.name.endswith(".partial")
+            temporary.path.write_bytes(b"x")
+        kept = tmp_path / "kept.bin"
+        assert kept.read_bytes() == b"x" and kept.stat().st_mode & 0o777 == 0o640
+        with pytest.raises(RuntimeError):
+            with AtomicPath(tmp_path / "lost.bin") as temporary:
+                temporary.path.write_bytes(b"x")
+                raise RuntimeError("the writer failed")
+        discarded = AtomicPath(tmp_path / "never.bin")
+        discarded.discard()
+        discarded.commit()  # the first of commit/discard wins
+    finally:
+        os.umask(old)
+    assert sorted(os.listdir(tmp_path)) == ["kept.bin", "out.csv", "out.csv.meta.json", "perm.rrd"]
+
+
 def test_spawn_viewer_that_exits_at_once(tmp_path, monkeypatch):
     """A display is set but the viewer dies on start (e.g. no X server there): a clear message before
     any work, nothing written."""
     import rerun
 
-    import rnecli.rerun_log as rerun_log
+    import rnecli.recording.viewer as viewer
 
     monkeypatch.setenv("DISPLAY", ":99")
     monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.setattr(rerun, "spawn", lambda **kwargs: None)
-    monkeypatch.setattr(rerun_log, "_port_open", lambda port: False)
+    monkeypatch.setattr(viewer, "port_open", lambda port: False)
     out = tmp_path / "out.csv"
     result = run_cli("torques", SAMPLES / "planar_2link.urdf", SAMPLES / "planar_2link_trajectory.csv",
                      "-o", out, "--spawn", "--rerun", tmp_path / "also.rrd")
