@@ -12,6 +12,7 @@ DERIVE_METHODS = ("central", "spline", "savgol")
 DERIVE = "central"
 SAVGOL_WINDOW = 11  # samples (odd)
 SAVGOL_ORDER = 3  # polynomial degree
+FRICTION = True  # viscous and Coulomb joint friction on
 
 # ----- streaming and performance -----
 CHUNK_SAMPLES = 65536  # samples read, computed and written at a time
@@ -36,9 +37,15 @@ TABLE_FORMAT = "text"
 # ----- retime (toppra) -----
 VELOCITY_SCALE = 1.0
 EFFORT_SCALE = 1.0
+TORQUE_LIMITS = True  # the effort limits constrain the motion, through the dynamics
 RETIME_DT = 0.001  # s, output sample period
 START_VELOCITY = 0.0  # fraction of the fastest path speed the velocity limits allow
 END_VELOCITY = 0.0
+RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
+
+# ----- batch -----
+BATCH_OUTPUT_FORMATS = ("csv", "mcap")
+BATCH_OUTPUT_FORMAT = "csv"
 
 # ----- Rerun recordings -----
 RERUN_MAX_RATE = 100.0  # Hz of trajectory time, for poses and wrench arrows

@@ -10,6 +10,8 @@ EXIT_BAD_INPUT = 3  # a robot, trajectory or parameter file that cannot be used
 EXIT_LIMIT_EXCEEDED = 4  # --fail-on-limit and a limit was exceeded
 EXIT_INFEASIBLE = 5  # time parameterisation found no feasible trajectory
 EXIT_SOME_FAILED = 6  # batch: some inputs failed
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: standard output was closed early (`-o - | head`)
 
 
 class InputError(Exception):

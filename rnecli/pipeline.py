@@ -13,7 +13,8 @@ from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .dynamics import DEFAULT_GRAVITY, ExternalWrench, InverseDynamicsResult, inverse_dynamics
+from . import defaults
+from .dynamics import ExternalWrench, InverseDynamicsResult, inverse_dynamics
 from .errors import InputError
 from .model import RobotModel
 from .trajectory import (Trajectory, complete_derivatives, concatenate, match_joints,
@@ -25,16 +26,16 @@ class TorqueOptions:
     """How to compute: gravity (m/s², base frame), external wrenches, friction on/off, whether to
     return joint reaction wrenches, how to derive missing q̇/q̈, and angle units of the input."""
 
-    gravity: Sequence[float] = DEFAULT_GRAVITY
+    gravity: Sequence[float] = defaults.GRAVITY
     external_wrenches: Sequence[ExternalWrench] = ()
-    friction: bool = True
+    friction: bool = defaults.FRICTION
     wrenches: bool = False
-    derive: str = "central"
-    window: int = 11  # samples, for derive="savgol"
-    order: int = 3  # polynomial degree, for derive="savgol"
+    derive: str = defaults.DERIVE
+    window: int = defaults.SAVGOL_WINDOW  # samples, for derive="savgol"
+    order: int = defaults.SAVGOL_ORDER  # polynomial degree, for derive="savgol"
     degrees: bool = False
     default_position: Mapping[str, float] = field(default_factory=dict)  # in the input's units (see degrees)
-    threads: int = 1  # worker threads for the dynamics (the result does not depend on it)
+    threads: int = defaults.THREADS  # worker processes for the dynamics (the result does not depend on it)
 
 
 @dataclass
@@ -63,8 +64,8 @@ def derivative_halo(method: str, window: int) -> int:
     return 1 if method == "central" else window
 
 
-def with_derivatives(chunks: Iterable[Trajectory], method: str = "central", *, window: int = 11,
-                     order: int = 3) -> Iterator[Trajectory]:
+def with_derivatives(chunks: Iterable[Trajectory], method: str = defaults.DERIVE, *,
+                     window: int = defaults.SAVGOL_WINDOW, order: int = defaults.SAVGOL_ORDER) -> Iterator[Trajectory]:
     """Fill in missing q̇/q̈ chunk by chunk, with a halo across chunk edges (exact, see module doc)."""
     iterator = iter(chunks)
     first = next(iterator, None)

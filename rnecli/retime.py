@@ -32,14 +32,16 @@ dynamics, and the grid is refined until no sample exceeds a limit (toppra gets t
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Sequence
 
 import numpy as np
 
-from .dynamics import DEFAULT_GRAVITY, ExternalWrench, expand_mimic, inverse_dynamics, reduce_mimic
+from . import defaults
+from .dynamics import ExternalWrench, expand_mimic, inverse_dynamics, reduce_mimic
 from .errors import InfeasibleError, InputError
 from .model import RobotModel
+from .streaming import Peak
 from .trajectory import Trajectory
 
 LIMIT_KINDS = ("velocity", "acceleration", "torque")
@@ -53,6 +55,26 @@ MAX_REFINEMENTS = 4
 #: stay under the limits themselves (a later limit check then finds nothing to report).
 SAFETY = 0.002
 _UNBOUNDED_SD2 = 1e16  # ṡ² bound where no velocity limit applies (toppra's own JVEL_MAXSD²)
+
+
+@dataclass(frozen=True)
+class RetimeOptions:
+    """How to retime, besides the torque model: the limits' scales, the acceleration limit of joints
+    without one, whether torques are constrained, the output sample period ``dt`` (s) and the path
+    speed at the ends (a fraction in [0, 1] of the fastest the velocity limits allow). The field names
+    are the command-line options' (``--velocity-scale``...) and the keys of a retimed file's metadata."""
+
+    velocity_scale: float = defaults.VELOCITY_SCALE
+    acceleration_limit: float | None = None  # rad/s² or m/s²
+    effort_scale: float = defaults.EFFORT_SCALE
+    torque_limits: bool = defaults.TORQUE_LIMITS
+    dt: float = defaults.RETIME_DT
+    start_velocity: float = defaults.START_VELOCITY
+    end_velocity: float = defaults.END_VELOCITY
+
+    def record(self) -> dict:
+        """The options as a retimed file's metadata records them (in this order)."""
+        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -142,8 +164,9 @@ def make_grid(knots: np.ndarray, intervals: int) -> np.ndarray:
 # ----- limits -------------------------------------------------------------------------------------
 
 
-def joint_limits(model: RobotModel, *, velocity_scale: float = 1.0, acceleration_limit: float | None = None,
-                 effort_scale: float = 1.0, source: str | None = None) -> JointLimits:
+def joint_limits(model: RobotModel, *, velocity_scale: float = defaults.VELOCITY_SCALE,
+                 acceleration_limit: float | None = None, effort_scale: float = defaults.EFFORT_SCALE,
+                 source: str | None = None) -> JointLimits:
     """The limits of the independent joints as retiming uses them.
 
     Velocity: the model's (URDF/DH ``velocity``) × ``velocity_scale``. Acceleration: the model's
@@ -155,7 +178,8 @@ def joint_limits(model: RobotModel, *, velocity_scale: float = 1.0, acceleration
         if not (np.isfinite(value) and value > 0):
             raise InputError(None, name, f"expected a number > 0, got {value}")
     if acceleration_limit is not None and not (np.isfinite(acceleration_limit) and acceleration_limit > 0):
-        raise InputError(None, "--acceleration-limit", f"expected a number > 0 (rad/s² or m/s²), got {acceleration_limit}")
+        raise InputError(None, "--acceleration-limit",
+                         f"expected a number > 0 (rad/s² or m/s²), got {acceleration_limit}")
     acceleration = np.array(model.acceleration_limit, float)
     if acceleration_limit is not None:
         acceleration = np.where(np.isfinite(acceleration), acceleration, acceleration_limit)
@@ -190,7 +214,7 @@ def coulomb_torque(model: RobotModel, qd: np.ndarray) -> np.ndarray:
 
 
 def torque_coefficients(model: RobotModel, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *,
-                        gravity=DEFAULT_GRAVITY, external_wrenches: Sequence[ExternalWrench] = (),
+                        gravity=defaults.GRAVITY, external_wrenches: Sequence[ExternalWrench] = (),
                         coulomb: bool = True, direction_sign: np.ndarray | None = None):
     """Coefficients of τ = a s̈ + b ṡ² + c along a path, each (N+1, dof), from three batched N–E calls.
 
@@ -335,10 +359,12 @@ def _solve(toppra_mods, path, grid, constraints, sd_start, sd_end):
     return data, data.return_code == algorithm.ParameterizationReturnCode.Ok
 
 
-def retime(model: RobotModel, waypoints: np.ndarray, *, velocity_scale: float = 1.0,
-           acceleration_limit: float | None = None, effort_scale: float = 1.0, use_torque: bool = True,
-           gravity=DEFAULT_GRAVITY, external_wrenches: Sequence[ExternalWrench] = (), friction: bool = True,
-           dt: float = 1e-3, start_velocity: float = 0.0, end_velocity: float = 0.0, tolerance: float = 0.005,
+def retime(model: RobotModel, waypoints: np.ndarray, *, velocity_scale: float = defaults.VELOCITY_SCALE,
+           acceleration_limit: float | None = None, effort_scale: float = defaults.EFFORT_SCALE,
+           use_torque: bool = defaults.TORQUE_LIMITS, gravity=defaults.GRAVITY,
+           external_wrenches: Sequence[ExternalWrench] = (), friction: bool = defaults.FRICTION,
+           dt: float = defaults.RETIME_DT, start_velocity: float = defaults.START_VELOCITY,
+           end_velocity: float = defaults.END_VELOCITY, tolerance: float = defaults.RETIME_TOLERANCE,
            grid_intervals: int = INITIAL_GRID_INTERVALS, source: str | None = None) -> RetimeResult:
     """The time-optimal trajectory along ``waypoints`` (K, dof; model independent-joint order).
 
@@ -399,7 +425,7 @@ def retime(model: RobotModel, waypoints: np.ndarray, *, velocity_scale: float = 
         return min(fraction * top, room)  # a fraction of the true top speed, within what toppra is given
 
     intervals = int(grid_intervals)
-    for refinement in range(MAX_REFINEMENTS + 1):
+    for refinement in range(MAX_REFINEMENTS + 1):  # noqa: B007 (the count of the last one is reported)
         grid = make_grid(knots, intervals)
         built = constraints_on(grid)
         sd_start, sd_end = end_speed(grid, start_velocity, 0), end_speed(grid, end_velocity, -1)
@@ -441,11 +467,10 @@ def _utilisation(model, times, q, qd, qdd, limits, gravity, external_wrenches, f
               "torque": (constrained, limits.torque), "torque_with_viscous": (with_viscous, limits.torque)}
     utilisation, peak_time = {}, {}
     for kind, (values, limit) in series.items():
-        ratio = np.abs(values) / np.where(np.isfinite(limit), limit, np.inf)
-        k = np.argmax(ratio, axis=0)
-        peak = ratio[k, np.arange(ratio.shape[1])]
-        utilisation[kind] = np.where(np.isfinite(limit), peak, np.nan)
-        peak_time[kind] = times[k]
+        peak = Peak(values.shape[1])
+        peak.update(np.abs(values) / np.where(np.isfinite(limit), limit, np.inf), times)
+        utilisation[kind] = np.where(np.isfinite(limit), peak.value, np.nan)
+        peak_time[kind] = peak.time
     return utilisation, peak_time, with_viscous
 
 

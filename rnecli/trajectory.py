@@ -20,9 +20,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from . import defaults
 from .errors import InputError
 
-DERIVATIVE_METHODS = ("central", "spline", "savgol")
+DERIVATIVE_METHODS = defaults.DERIVE_METHODS
 
 
 @dataclass
@@ -114,7 +115,8 @@ def match_joints(trajectory: Trajectory, joint_names: Sequence[str], *,
         have = ", ".join(trajectory.metadata.get("file_joints", trajectory.joint_names)) or "none"
         raise InputError(trajectory.source, f"joint '{missing[0]}'",
                          f"the model's joint is not in the trajectory (found joints: {have}; "
-                         f"missing: {', '.join(missing)}; hold a joint still with --default-position {missing[0]}=VALUE)")
+                         f"missing: {', '.join(missing)}; hold a joint still with --default-position "
+                         f"{missing[0]}=VALUE)")
     unknown = [name for name in default_position if name not in joint_names]
     if unknown:
         raise InputError(None, f"--default-position {unknown[0]}",
@@ -206,7 +208,7 @@ def spline_derivatives(time: np.ndarray, values: np.ndarray):
     return spline(time, 1), spline(time, 2)
 
 
-def savgol_derivatives(time: np.ndarray, values: np.ndarray, window: int, order: int = 3):
+def savgol_derivatives(time: np.ndarray, values: np.ndarray, window: int, order: int = defaults.SAVGOL_ORDER):
     """First and second derivatives from a local least-squares polynomial of degree ``order`` over
     ``window`` samples (odd) around each sample; at the ends the window is shifted inwards.
 
@@ -248,8 +250,8 @@ def savgol_derivatives(time: np.ndarray, values: np.ndarray, window: int, order:
     return first, second
 
 
-def derive(time: np.ndarray, position: np.ndarray, method: str = "central", *, window: int = 11,
-           order: int = 3):
+def derive(time: np.ndarray, position: np.ndarray, method: str = defaults.DERIVE, *,
+           window: int = defaults.SAVGOL_WINDOW, order: int = defaults.SAVGOL_ORDER):
     """(velocity, acceleration) estimated from positions; see :data:`DERIVATIVE_METHODS`."""
     if method == "central":
         return central_differences(time, position)
@@ -260,18 +262,18 @@ def derive(time: np.ndarray, position: np.ndarray, method: str = "central", *, w
     raise ValueError(f"unknown derivative method {method!r} (expected one of {', '.join(DERIVATIVE_METHODS)})")
 
 
-def second_derivative_from_velocity(time: np.ndarray, velocity: np.ndarray, method: str = "central",
-                                    *, window: int = 11, order: int = 3):
+def second_derivative_from_velocity(time: np.ndarray, velocity: np.ndarray, method: str = defaults.DERIVE,
+                                    *, window: int = defaults.SAVGOL_WINDOW, order: int = defaults.SAVGOL_ORDER):
     """Acceleration (T, n) from given velocities: the first derivative of ``velocity``."""
     return derive(time, velocity, method, window=window, order=order)[0]
 
 
-def minimum_samples(method: str, window: int = 11) -> int:
+def minimum_samples(method: str, window: int = defaults.SAVGOL_WINDOW) -> int:
     return window if method == "savgol" else (4 if method == "spline" else 3)
 
 
-def complete_derivatives(trajectory: Trajectory, method: str = "central", *, window: int = 11,
-                         order: int = 3) -> Trajectory:
+def complete_derivatives(trajectory: Trajectory, method: str = defaults.DERIVE, *,
+                         window: int = defaults.SAVGOL_WINDOW, order: int = defaults.SAVGOL_ORDER) -> Trajectory:
     """Fill in missing velocities/accelerations: q̇ from q, q̈ from q̇ when it was given, else from q."""
     if trajectory.velocity is not None and trajectory.acceleration is not None:
         return trajectory
