@@ -67,6 +67,25 @@ def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, par
                    external_wrenches=wrench_records(options.external_wrenches))
 
 
+def retime_record(robot_path, path_name: str, options, settings, *, duration: float, grid_size: int,
+                  return_code: str, params=None) -> dict:
+    """The provenance of a retimed trajectory (``rnecli retime``'s metadata): the robot, the path,
+    the torque model (``options``, a :class:`~rnecli.pipeline.TorqueOptions`), toppra's outcome and
+    the retiming ``settings`` (a :class:`~rnecli.retime.RetimeOptions`), in this order."""
+    return {"tool": "rnecli", "version": __version__, "command": "retime", "robot": Path(str(robot_path)).name,
+            "robot_sha256": file_sha256(robot_path), "path": str(path_name), "params": base_name(params),
+            "gravity": [float(g) for g in options.gravity], "friction": options.friction,
+            "duration": duration, "grid_size": grid_size, "toppra_return_code": return_code, **settings.record()}
+
+
+def batch_record(robot, params, output_dir, extension: str, options) -> dict:
+    """The head of a batch's ``report.json``: what every file of it was computed with. ``robot``,
+    ``params`` and ``output_dir`` as given (paths or URLs); ``options``: the batch's
+    :class:`~rnecli.pipeline.TorqueOptions`."""
+    return {"tool": "rnecli batch", "version": __version__, "robot": robot, "params": params,
+            "output_dir": output_dir, "extension": extension, "options": options_record(options)}
+
+
 def options_record(options) -> dict:
     """Every field of a :class:`~rnecli.pipeline.TorqueOptions` that changes a result, JSON-ready."""
     return {"gravity": [float(g) for g in options.gravity], "friction": options.friction,

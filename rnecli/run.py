@@ -1,11 +1,15 @@
-"""Whole jobs, file to file: what ``rnecli torques`` does, as a library call.
+"""Whole jobs, file to file: what ``rnecli torques`` and ``rnecli retime`` do, as library calls.
 
 ``run_torques`` loads the robot, streams the trajectory file through the pipeline and writes the
 results atomically; it returns a :class:`RunSummary`. The CLI (and batch mode) call this.
+``run_retime`` reads a path of waypoints, retimes it (:mod:`rnecli.retime`) and writes the
+trajectory with its metadata; ``retime_path`` is its first half, for ``torques --retime``.
+Every result records its provenance through :mod:`rnecli.provenance`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,9 +21,11 @@ from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
 from .loaders import load_robot
 from .model import RobotModel
-from .pipeline import TorqueChunk, TorqueOptions, torque_chunks
-from .provenance import RunInfo, run_info, write_metadata_sidecar
+from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
+from .provenance import RunInfo, retime_record, run_info, write_metadata_sidecar
+from .retime import RetimeOptions, RetimeResult, retime
 from .streaming import Peak
+from .trajectory import concatenate, match_joints
 
 
 @dataclass
@@ -152,6 +158,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         if writer is not None:
             writer.__exit__(type(error), error, error.__traceback__)
         raise
+    # The first chunk exists (checked above), so the writer opened and the figures are set.
+    assert writer is not None and info is not None and t0 is not None and t_end is not None
     writer.__exit__(None, None, None)
     write_metadata_sidecar(output_path, info.as_dict())
     summary = RunSummary(output=str(output_path), samples=samples, duration=float(t_end - t0),
@@ -166,3 +174,73 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     for observer in observers:
         observer.finish(summary)
     return summary
+
+
+# ----- retime: a path of waypoints to a trajectory ------------------------------------------------
+
+#: The derivative label of a retimed trajectory's torques (its q̇ and q̈ are the retiming's own).
+RETIMED = "retimed (toppra)"
+
+
+def retimed_options(options: TorqueOptions) -> TorqueOptions:
+    """The torque options for a retimed trajectory: it is already in model units (radians), with
+    every independent joint (those held by ``default_position`` included), and its exact q̇, q̈."""
+    return dataclasses.replace(options, degrees=False, default_position={})
+
+
+def retime_path(model: RobotModel, path_file, options: TorqueOptions = TorqueOptions(),
+                settings: RetimeOptions = RetimeOptions(), *, read_options: dict | None = None) -> RetimeResult:
+    """Read the waypoints in ``path_file`` (positions, matched to the model's joints by name; a time
+    column is not used), convert them to model units as ``options`` say (``degrees``,
+    ``default_position``) and retime them under the model's limits with ``options``' torque model
+    (gravity, loads, friction) and ``settings``. Raises :class:`InputError` for bad input and
+    :class:`~rnecli.errors.InfeasibleError` when no trajectory satisfies the limits."""
+    # joint_names/hold let a per-message format (MCAP) know which joints to look for; CSV ignores them.
+    chunks = list(read_trajectory_chunks(path_file, require_time=False, joint_names=model.independent_names,
+                                         hold=tuple(options.default_position), **(read_options or {})))
+    if not chunks:
+        raise InputError(str(path_file), None, "no waypoints (expected at least two rows after the header)")
+    path = match_joints(concatenate(chunks), model.independent_names, default_position=options.default_position)
+    path = to_model_units(model, path, options.degrees)
+    return retime(model, path.position, velocity_scale=settings.velocity_scale,
+                  acceleration_limit=settings.acceleration_limit, effort_scale=settings.effort_scale,
+                  use_torque=settings.torque_limits, gravity=options.gravity,
+                  external_wrenches=options.external_wrenches, friction=options.friction, dt=settings.dt,
+                  start_velocity=settings.start_velocity, end_velocity=settings.end_velocity, source=str(path_file))
+
+
+@dataclass
+class RetimeRun:
+    """A retimed path written to ``output``: the retiming's result (duration, limits' utilisation,
+    samples) and the metadata recorded with it."""
+
+    output: str
+    result: RetimeResult
+    info: dict
+    model: RobotModel
+    options: TorqueOptions
+
+    def torques(self) -> TorqueChunk:
+        """The retimed trajectory with the torques it needs, as one in-memory chunk (e.g. for a recording)."""
+        return compute_torques(self.model, self.result.trajectory, retimed_options(self.options))
+
+
+def run_retime(robot_path, path_file, output_path, options: TorqueOptions = TorqueOptions(),
+               settings: RetimeOptions = RetimeOptions(), *, params=None, model: RobotModel | None = None
+               ) -> RetimeRun:
+    """Retime the path in ``path_file`` (see :func:`retime_path`) and write the trajectory to
+    ``output_path`` (by extension: CSV with a ``.meta.json`` sidecar, or MCAP JointState messages
+    whose effort is the torques the motion needs; ``-`` = CSV on standard output), atomically.
+    Nothing is written when the path cannot be retimed."""
+    model = model or load_robot(robot_path, params)
+    result = retime_path(model, path_file, options, settings)
+    info = retime_record(robot_path, Path(str(path_file)).name, options, settings, duration=result.duration,
+                         grid_size=result.grid_size, return_code=result.return_code, params=params)
+    t = result.trajectory
+    with open_result_writer(output_path, model.independent_names, quantities=("position", "velocity", "acceleration"),
+                            metadata=info) as writer:
+        # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
+        writer.write({"time": t.time, "position": t.position, "velocity": t.velocity,
+                      "acceleration": t.acceleration, "effort": result.effort})
+    write_metadata_sidecar(output_path, info)
+    return RetimeRun(output=str(output_path), result=result, info=info, model=model, options=options)

@@ -1,0 +1,129 @@
+"""What a torque run observes besides its result file, as a library: the analysis report, the
+friction fit, the progress bar, and the hint that a trajectory in degrees was read as radians.
+
+``rnecli torques`` and ``rnecli batch`` attach these to :func:`rnecli.run.run_torques` the same
+way, so that a batch computes exactly what ``torques`` would, file by file; a library user gets
+the same report with the same few calls::
+
+    analysis = TorqueAnalysis(model, options, AnalysisOptions(components=True), trajectory="log.csv")
+    summary = run_torques("arm.urdf", "log.csv", "out.csv", options, model=model,
+                          extra_series=analysis.extra_series, observers=analysis.observers)
+    report = analysis.report()  # rnecli.analysis.Report: peaks, limits, residuals
+
+Units are the run's: SI and radians (the degrees hint looks at positions after any ``--degrees``
+conversion, i.e. in radians).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import defaults
+from .analysis import (FrictionFit, ProgressObserver, ReportAccumulator, component_series, estimate_rows,
+                       residual_series)
+from .io.atomic import AtomicOutput
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """What the analysis of a run computes: the torque components as extra output series
+    (``gravity/``, ``inertial/``, ``coriolis/``, ``friction/``, ``external/``), and the fraction of each
+    effort and velocity limit that counts as exceeded (0.9: |τ| > 90 % of the limit)."""
+
+    components: bool = False
+    effort_margin: float = defaults.EFFORT_MARGIN
+    velocity_margin: float = defaults.VELOCITY_MARGIN
+
+
+def analysis_hooks(model, settings: AnalysisOptions = AnalysisOptions()):
+    """``(extra_series, report_accumulator)`` for ``run_torques``: the residual series (written when
+    the input has measured effort), the components if asked, and the report's accumulator."""
+    extra = [*(component_series() if settings.components else []), residual_series()]
+    report = ReportAccumulator(model, effort_margin=settings.effort_margin, velocity_margin=settings.velocity_margin)
+    return extra, report
+
+
+class TorqueAnalysis:
+    """The analysis of one torque run: report, friction fit (``fit_friction``), progress bar
+    (``progress``, on standard error; only for a CSV trajectory, whose length can be estimated).
+
+    Pass :attr:`extra_series` and :attr:`observers` to ``run_torques``; afterwards :meth:`report` is
+    the run's report and :meth:`write` writes it and the fit. :meth:`close` ends the progress bar
+    (also after a failed run)."""
+
+    def __init__(self, model, options, settings: AnalysisOptions = AnalysisOptions(), *, trajectory,
+                 fit_friction: bool = False, progress: bool = False):
+        self.extra_series, self.accumulator = analysis_hooks(model, settings)
+        self.fit = FrictionFit(model, options, source=trajectory) if fit_friction else None
+        self.progress = None
+        if progress:
+            total = estimate_rows(trajectory)
+            if total:
+                self.progress = ProgressObserver(total)
+        self.observers = [o for o in (self.accumulator, self.fit, self.progress) if o is not None]
+
+    def close(self) -> None:
+        if self.progress is not None:
+            self.progress.close()
+
+    def report(self):
+        """The run's :class:`~rnecli.analysis.Report` (with the friction fit, when one was made)."""
+        report = self.accumulator.report
+        if self.fit is not None:
+            report.friction_fit = self.fit.results
+        return report
+
+    def write(self, *, report_path=None, fit_path=None, robot=None, trajectory=None) -> None:
+        """Write the fit as a ``--params`` TOML file to ``fit_path`` and the report as JSON to
+        ``report_path`` (atomically; ``-``: standard output). ``robot``/``trajectory`` name the
+        files in the fit's header."""
+        if self.fit is not None and fit_path:
+            write_text(fit_path, self.fit.to_toml(robot=base(robot), trajectory=base(trajectory)))
+        if report_path:
+            write_text(report_path, self.report().to_json() + "\n")
+
+
+def base(path) -> str | None:
+    return None if path is None else Path(str(path)).name
+
+
+def write_text(path, text: str) -> None:
+    """``text`` to the file ``path``, atomically (nothing is left on failure); ``-``: standard output."""
+    if str(path) == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    with AtomicOutput(path) as handle:
+        handle.write(text.encode())
+
+
+class DegreesHint:
+    """Run observer: the largest |q| of each revolute (not continuous) joint, to catch a file in
+    degrees read as radians — a full turn or more is not a revolute joint's range."""
+
+    def __init__(self, model):
+        kinds = [model.joint_kinds[i] for i in model.independent]
+        self.names = model.independent_names
+        self.revolute = np.array([k == "revolute" for k in kinds], dtype=bool)
+        self.peak = np.zeros(len(kinds))
+
+    def on_chunk(self, chunk) -> None:
+        if self.revolute.any():
+            self.peak = np.maximum(self.peak, np.abs(chunk.trajectory.position).max(axis=0))
+
+    def finish(self, summary) -> None:
+        pass
+
+    def message(self) -> str | None:
+        """One line naming the joints beyond a full turn, or None."""
+        over = [f"'{n}' {p:.4g} rad" for n, p, r in zip(self.names, self.peak, self.revolute)
+                if r and p > 2 * math.pi]
+        if over:
+            return (f"revolute joints beyond a full turn (|q| > 2π rad): {', '.join(over)}; "
+                    "if the file is in degrees, use --degrees")
+        return None
