@@ -31,11 +31,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Callable, Iterable, Iterator, Sequence
 
-from . import __version__
-from .processes import start_method
 from .errors import InputError
 from .pipeline import TorqueOptions
-from .provenance import options_record
+from .processes import start_method
+from .provenance import batch_record, has_sidecar
+from .session import AnalysisOptions, analysis_hooks
 
 #: Trajectory files a folder input contributes (matched case-insensitively).
 BATCH_SUFFIXES = (".csv", ".mcap")
@@ -178,8 +178,9 @@ def plan_outputs(inputs: Sequence[str], output_dir: str, extension: str) -> list
 
 
 def sidecar_path(output_path: str) -> str | None:
-    """The metadata file a result carries beside it (CSV results only; see :mod:`rnecli.run`)."""
-    return str(output_path) + ".meta.json" if str(output_path).lower().endswith(".csv") else None
+    """The metadata file a result carries beside it (CSV results only; see :mod:`rnecli.provenance`),
+    as a string: an fsspec URL stays one (a :class:`~pathlib.Path` would fold its ``//``)."""
+    return str(output_path) + ".meta.json" if has_sidecar(output_path) else None
 
 
 def _mtime(path: str) -> float | None:
@@ -233,9 +234,8 @@ class BatchJob:
     ("/joint_states",)}}``): a batch may mix formats, and each file's reader gets its own
     format's options. ``writer_options``: the output format's writer options. Both go to
     :func:`rnecli.run.run_torques` unchanged: that is where other features' format options
-    (MCAP topics, time source...) flow in. ``analysis``: the per-file report's settings
-    (``components``: also write the torque components; ``effort_margin`` / ``velocity_margin``:
-    the fraction of a limit that counts as exceeded, see :class:`rnecli.analysis.ReportAccumulator`).
+    (MCAP topics, time source...) flow in. ``analysis``: what each file's report computes
+    (:class:`rnecli.session.AnalysisOptions`: the torque components, the limit margins).
     """
 
     robot: str
@@ -245,7 +245,7 @@ class BatchJob:
     params: str | None = None
     read_options: dict = field(default_factory=dict)
     writer_options: dict = field(default_factory=dict)
-    analysis: dict = field(default_factory=dict)  # components (bool), effort_margin, velocity_margin
+    analysis: AnalysisOptions = AnalysisOptions()
 
     def output_for(self, input_path: str) -> str:
         return output_path_for(input_path, self.output_dir, self.extension)
@@ -319,20 +319,7 @@ def load_model(robot: str, params: str | None = None):
             raise InputError(names.get(error.source, error.source), error.location, error.message) from None
 
 
-def _analysis_hooks(job: "BatchJob", model):
-    """Extra output series and the report observer of the analysis (:mod:`rnecli.analysis`),
-    as ``torques`` attaches them (residuals when the input has measured effort; the torque
-    components with ``components``), so batch outputs are identical to ``torques`` outputs."""
-    from . import analysis
-
-    settings = {"components": False, "effort_margin": 1.0, "velocity_margin": 1.0, **job.analysis}
-    extra = [*(analysis.component_series() if settings["components"] else []), analysis.residual_series()]
-    report = analysis.ReportAccumulator(model, effort_margin=settings["effort_margin"],
-                                        velocity_margin=settings["velocity_margin"])
-    return extra, report
-
-
-def _worker_name() -> str:
+def worker_name() -> str:
     import socket
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -355,7 +342,7 @@ def run_one(job: BatchJob, input_path: str) -> FileResult:
         result = FileResult(input=str(input_path), output=None, status=FAILED, internal=True,
                             error=f"internal error: {text}\n{traceback.format_exc()}")
     result.elapsed = _time.perf_counter() - started
-    result.worker = _worker_name()
+    result.worker = worker_name()
     return result
 
 
@@ -366,7 +353,8 @@ def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, 
     robot = robot or job.robot
     params = params if params is not None else job.params
     model = _model_for(robot, params)
-    extra_series, report = _analysis_hooks(job, model)
+    # The analysis as `torques` attaches it, so that batch outputs are identical to `torques` outputs.
+    extra_series, report = analysis_hooks(model, job.analysis)
     summary = run_torques(robot, input_path, output_path, job.options, params=params, model=model,
                           extra_series=extra_series, observers=[report],
                           read_options=dict(job.read_options.get(Path(str(input_path)).suffix.lower(), {})) or None,
@@ -421,7 +409,8 @@ def _run_staged(job: BatchJob, input_path: str, output_path: str) -> FileResult:
                                 shown_input=str(input_path), shown_output=str(output_path))
         except InputError as error:
             # Name the files as the user gave them, not the temporary copies.
-            names = {local_in: str(input_path), robot: job.robot, local_out: str(output_path)}
+            names: dict[str | None, str | None] = {local_in: str(input_path), robot: job.robot,
+                                                   local_out: str(output_path)}
             if params:
                 names[params] = job.params
             raise InputError(names.get(error.source, error.source), error.location, error.message) from None
@@ -678,6 +667,7 @@ def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = Non
         else:
             todo.append(path)
     workers = workers or os.cpu_count() or 1
+    stream: Iterator[FileResult]
     if not todo:
         stream = iter(())
     elif scheduler is not None:
@@ -723,13 +713,7 @@ def make_output_dir(output_dir: str) -> None:
 
 def report_dict(job: BatchJob, outcome: BatchOutcome, total: int) -> dict:
     return {
-        "tool": "rnecli batch",
-        "version": __version__,
-        "robot": job.robot,
-        "params": job.params,
-        "output_dir": job.output_dir,
-        "extension": job.extension,
-        "options": options_record(job.options),
+        **batch_record(job.robot, job.params, job.output_dir, job.extension, job.options),
         "interrupted": outcome.interrupted,
         "elapsed_s": outcome.elapsed,
         "counts": {"total": total, "ok": outcome.count(OK), "failed": outcome.failed,
@@ -763,10 +747,11 @@ def format_table(results: Sequence[FileResult]) -> list[str]:
         if r.status == OK:
             peak_cell, over = "-", "-"
             if r.peak_abs_effort:
-                ratios = [p / lim if lim and math.isfinite(lim) and lim > 0 else None
-                          for p, lim in zip(r.peak_abs_effort, r.effort_limit or [math.inf] * len(r.peak_abs_effort))]
-                if any(x is not None for x in ratios):
-                    k = max((i for i, x in enumerate(ratios) if x is not None), key=lambda i: ratios[i])
+                ratios = {i: p / lim for i, (p, lim) in
+                          enumerate(zip(r.peak_abs_effort, r.effort_limit or [math.inf] * len(r.peak_abs_effort)))
+                          if lim and math.isfinite(lim) and lim > 0}  # joints with an effort limit
+                if ratios:
+                    k = max(ratios, key=lambda i: ratios[i])  # the first of equal ratios, as max() keeps it
                     peak_cell = f"{r.joint_names[k]} {r.peak_abs_effort[k]:.4g} ({100 * ratios[k]:.0f}% of limit)"
                 else:
                     k = max(range(len(r.peak_abs_effort)), key=lambda i: r.peak_abs_effort[i])

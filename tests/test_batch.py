@@ -439,7 +439,7 @@ def test_workers_from_a_multithreaded_parent(logs, tmp_path):
         stop.set()
         thread.join()
     assert [r.status for r in outcome.results] == ["ok", "ok"]
-    assert {r.worker for r in outcome.results}.isdisjoint({batch._worker_name()})
+    assert {r.worker for r in outcome.results}.isdisjoint({batch.worker_name()})
     assert_same_as_torques(tmp_path, tmp_path / "out", [logs / "a_positions.csv", logs / "b_full.csv"])
 
 
