@@ -46,11 +46,6 @@ uint32 nanosec
 """
 
 
-def mcap_supported() -> bool:
-    from rnecli import io
-    return ".mcap" in io.TRAJECTORY_FORMATS
-
-
 def write_joint_state_mcap(path: Path, csv_path: Path, rows: int = 600, t0_ns: int = 1_700_000_000 * 10**9) -> None:
     """A ROS 2 sensor_msgs/JointState log of the first ``rows`` samples of a position CSV, stamped
     from ``t0_ns`` (ns since the epoch)."""
@@ -110,8 +105,6 @@ def no_partials(folder: Path):
 # --- the folder of mixed inputs -------------------------------------------------------------
 
 def test_folder_good_csv_good_mcap_and_broken_file(logs, tmp_path):
-    if not mcap_supported():
-        pytest.skip("MCAP trajectory input (issue 3) has not landed: rnecli.io reads no .mcap")
     mcap_path = logs / "d_log.mcap"
     write_joint_state_mcap(mcap_path, TRAJECTORY)
     (logs / "b_full.csv").unlink()
@@ -128,9 +121,6 @@ def test_folder_good_csv_good_mcap_and_broken_file(logs, tmp_path):
 
 def test_mcap_reader_options_and_mcap_output(logs, tmp_path):
     """--topic reaches the MCAP inputs only; --output-format mcap writes what torques -o x.mcap does."""
-    from rnecli import io
-    if not mcap_supported() or ".mcap" not in io.RESULT_FORMATS:
-        pytest.skip("MCAP input/output (issue 3) has not landed")
     mcap_path = logs / "d_log.mcap"
     write_joint_state_mcap(mcap_path, TRAJECTORY)
     inputs = [logs / "a_positions.csv", mcap_path]
@@ -141,13 +131,14 @@ def test_mcap_reader_options_and_mcap_output(logs, tmp_path):
     assert [f["status"] for f in files] == ["ok", "failed"]
     assert "/nope" in files[1]["error"] and "d_log.mcap" in files[1]["error"]
     out = tmp_path / "out_mcap"
-    result = run_cli(["batch", ROBOT, *inputs, "-d", out, "-j", 2, "--output-format", "mcap", "--topic", "/joint_states",
-                      "--output-topic", "/torques"])
+    result = run_cli(["batch", ROBOT, *inputs, "-d", out, "-j", 2, "--output-format", "mcap",
+                      "--topic", "/joint_states", "--output-topic", "/torques"])
     assert result.exit_code == 0, result.output
     for trajectory in inputs:
         ref = tmp_path / "ref.mcap"
         extra = ["--topic", "/joint_states"] if trajectory.suffix == ".mcap" else []
-        assert run_cli(["torques", ROBOT, trajectory, "-o", ref, "-q", "--output-topic", "/torques", *extra]).exit_code == 0
+        reference = run_cli(["torques", ROBOT, trajectory, "-o", ref, "-q", "--output-topic", "/torques", *extra])
+        assert reference.exit_code == 0
         assert (out / (trajectory.stem + ".mcap")).read_bytes() == ref.read_bytes()
     # CSV results with absolute MCAP stamps.
     out = tmp_path / "out_abs"
@@ -219,8 +210,8 @@ def test_peaks_and_limit_violations_match_the_outputs(logs, tmp_path):
 
 
 def test_same_options_reach_every_file(logs, tmp_path):
-    options = ["--derive", "savgol", "--window", 15, "--savgol-order", 4, "--wrench", "arm7_tcp", 1, 2, -30, 0.1, 0, 0.2,
-               "--wrenches", "--no-friction"]
+    options = ["--derive", "savgol", "--window", 15, "--savgol-order", 4,
+               "--wrench", "arm7_tcp", 1, 2, -30, 0.1, 0, 0.2, "--wrenches", "--no-friction"]
     out = tmp_path / "out"
     result = run_cli(["batch", ROBOT, logs / "a_positions.csv", logs / "b_full.csv", "-d", out, "-j", 2, *options])
     assert result.exit_code == 0, result.output
@@ -481,8 +472,10 @@ def test_progress_only_on_a_terminal():
 
 def test_fsspec_urls_in_and_out(logs, tmp_path):
     """Robot, inputs and outputs on an fsspec filesystem (memory://, in this process): staged
-    through local temporary files, results identical to local paths."""
-    fsspec = pytest.importorskip("fsspec")
+    through local temporary files, results identical to local paths. (fsspec comes with the test
+    extra's dask[distributed]: a missing one is a broken environment, not a skip.)"""
+    import fsspec
+
     fs = fsspec.filesystem("memory")
     fs.put_file(str(ROBOT), "/robots/arm7.urdf")
     for name in ("a_positions.csv", "c_broken.csv"):
@@ -513,7 +506,8 @@ def test_fsspec_urls_in_and_out(logs, tmp_path):
 # --- Dask ------------------------------------------------------------------------------------
 
 def test_dask_local_cluster_gives_the_same_results(logs, tmp_path, monkeypatch):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # in the test extra
+
     out = tmp_path / "out"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   silence_logs=40) as cluster:
@@ -534,3 +528,14 @@ def test_dask_local_cluster_gives_the_same_results(logs, tmp_path, monkeypatch):
     assert "row" in report["files"][2]["error"]
     assert_same_as_torques(tmp_path, out, [logs / "a_positions.csv", logs / "b_full.csv"])
     assert not no_partials(tmp_path)
+
+
+def test_mcap_reader_option_with_its_default_value_on_csv_inputs(logs, tmp_path):
+    """--time-source auto on a batch of CSV files changes nothing: accepted (as it always was);
+    --time-source log there would be ignored: a usage error."""
+    inputs = [logs / "a_positions.csv"]
+    out = tmp_path / "out"
+    assert run_cli(["batch", ROBOT, *inputs, "-d", out, "-j", 1, "-q", "--time-source", "auto"]).exit_code == 0
+    assert_same_as_torques(tmp_path, out, inputs)
+    result = run_cli(["batch", ROBOT, *inputs, "-d", tmp_path / "other", "-j", 1, "--time-source", "log"])
+    assert result.exit_code == 2 and "apply to .mcap inputs, and there are none" in result.output

@@ -86,7 +86,8 @@ def test_torques_options(tmp_path):
     from rnecli.trajectory import Trajectory
     options = TorqueOptions(gravity=(0, 0, -9.80665), derive="savgol", window=7, order=2, degrees=True,
                             wrenches=True, default_position={"joint2": 0.3},
-                            external_wrenches=(ExternalWrench("tool0", np.array([1.0, 2, 3]), np.array([0.1, 0.2, 0.3])),))
+                            external_wrenches=(ExternalWrench("tool0", np.array([1.0, 2, 3]),
+                                                              np.array([0.1, 0.2, 0.3])),))
     expected = compute_torques(model, Trajectory(t, ("joint1",), q_deg[:, :1]), options)
     written = read_csv_trajectory(output)
     np.testing.assert_array_equal(written.effort, expected.result.tau)
@@ -112,11 +113,13 @@ def test_info_on_every_sample_robot(path):
 def test_info_lists_model_warnings(tmp_path):
     robot = tmp_path / "w.urdf"
     robot.write_text("""<robot name="w"><link name="base"/>
-<link name="a"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.5"/></inertial></link>
+<link name="a"><inertial><mass value="1"/>
+<inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.5"/></inertial></link>
 <link name="b"><inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
 <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 0"/>
 <limit lower="-1" upper="1" effort="0" velocity="1"/></joint>
-<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><limit lower="-1" upper="1" effort="1" velocity="0"/></joint>
+<joint name="j2" type="revolute"><parent link="a"/><child link="b"/>
+<limit lower="-1" upper="1" effort="1" velocity="0"/></joint>
 </robot>""")
     result = run("info", robot)
     assert result.exit_code == 0
@@ -173,7 +176,8 @@ def bad_input_cases(tmp_path):
         ("unknown params joint", ["torques", ARM, ARM_TRAJECTORY, "-o", out, "--params",
                                   file("p.toml", "[joint.elbow]\ndamping = 1.0\n")], "p.toml", "[joint.elbow]"),
         ("unknown payload link", ["torques", ARM, ARM_TRAJECTORY, "-o", out, "--params",
-                                  file("q.toml", '[[payload]]\nlink = "hand"\nmass = 1.0\n')], "q.toml", "field 'link'"),
+                                  file("q.toml", '[[payload]]\nlink = "hand"\nmass = 1.0\n')],
+         "q.toml", "field 'link'"),
         ("nan", ["torques", ARM, trajectory("nan.csv", rows[:5] + [",".join(nan_row)] + rows[6:]), "-o", out],
          "nan.csv", "row 7, column 'position/joint2'"),
         ("inf", ["torques", ARM, trajectory("inf.csv", rows[:7] + [",".join(inf_row)] + rows[8:]), "-o", out],
@@ -254,7 +258,7 @@ def test_end_to_end_in_subprocesses(tmp_path):
     from_stdout = np.loadtxt(io.StringIO(stdout), delimiter=",", skiprows=1)
     from_file = np.loadtxt(good_out, delimiter=",", skiprows=1)
     np.testing.assert_array_equal(from_stdout, from_file)
-    for name, argv, source, field in cases:
+    for name, _argv, source, field in cases:
         status, stdout, stderr = results[name]
         check_bad_input(name, status, stderr, out, source, field)
         assert stdout == "", name
@@ -475,11 +479,93 @@ def test_default_position_for_a_joint_in_the_file_wins_with_a_warning(tmp_path):
     import pyarrow.csv as pacsv
 
     out = tmp_path / "held.csv"
-    result = subprocess.run([sys.executable, "-m", "rnecli.cli", "torques", str(ARM), str(ARM_TRAJECTORY), "-o", str(out),
-                             "--default-position", "joint2=0.25", "--table-format", "json"],
+    result = subprocess.run([sys.executable, "-m", "rnecli.cli", "torques", str(ARM), str(ARM_TRAJECTORY),
+                             "-o", str(out), "--default-position", "joint2=0.25", "--table-format", "json"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "rnecli: warning: --default-position joint2: the trajectory has joint 'joint2' too" in result.stderr
     table = pacsv.read_csv(out)
     assert set(table.column("position/joint2").to_pylist()) == {0.25}
     assert set(table.column("velocity/joint2").to_pylist()) == {0.0}
+
+
+# ----- the option declarations (rnecli/cli/options.py) -----------------------------------------------
+
+
+def test_every_option_is_declared_once():
+    """Each option name appears in exactly one ``click.option(...)`` of rnecli/cli/, and every
+    command's options are among those declarations (a command shows an option's one declaration,
+    with its own help text where it words it differently)."""
+    import re
+
+    declared = []
+    for path in sorted((ROOT / "rnecli" / "cli").glob("*.py")):
+        for match in re.finditer(r'click\.option\(((?:\s*"[^"]*",)+)', path.read_text()):
+            declared += [name.split("/")[0] for name in re.findall(r'"([^"]*)"', match.group(1))
+                         if name.startswith("--")]
+    assert declared and sorted({n for n in declared if declared.count(n) > 1}) == []
+    used = {opt for command in main.commands.values() for p in command.params for opt in p.opts
+            if opt.startswith("--") and opt != "--help"}
+    assert used <= set(declared), sorted(used - set(declared))
+    assert {"--params", "--topic", "--fail-on-limit", "--output", "--quiet", "--output-topic"} <= used
+
+
+def test_option_defaults_are_the_option_groups_defaults():
+    """What a command parses when nothing is given is the default of the group field it fills
+    (both from rnecli.defaults), so ``--help`` and a typed object built in code cannot disagree."""
+    import dataclasses
+
+    from rnecli import defaults
+    from rnecli.cli import options
+
+    groups = [options.TorqueModel, options.McapInput, options.McapOutput, options.RetimeLimits, options.Rerun,
+              options.Analysis, options.Performance]
+    field_defaults = {f.name: f.default for g in groups for f in dataclasses.fields(g) if f.name != "changed"}
+    checked = 0
+    for name, command in main.commands.items():
+        ctx = command.make_context(name, [], resilient_parsing=True)
+        for param in command.params:
+            if param.name in field_defaults:
+                assert ctx.params[param.name] == field_defaults[param.name], (name, param.name)
+                checked += 1
+    assert checked > 60
+    assert options.McapOutput().output_topic == defaults.OUTPUT_TOPIC
+    assert options.TorqueModel().gravity == defaults.GRAVITY
+
+
+def test_option_groups_are_typed_objects_with_the_changed_options():
+    """``from_params`` builds a group's frozen object; ``changed`` lists the options given on the
+    command line (click's get_parameter_source) with a value other than their default."""
+    import click
+
+    from rnecli.cli.options import McapInput, McapOutput, mcap_options
+
+    seen = {}
+
+    @click.command()
+    @mcap_options()
+    @click.pass_context
+    def probe(ctx, **_):
+        seen["in"], seen["out"] = McapInput.from_params(ctx), McapOutput.from_params(ctx)
+
+    result = CliRunner().invoke(probe, ["--time-source", "auto", "--topic", "/a", "--salvage", "--format", "cdr"])
+    assert result.exit_code == 0, result.output
+    assert seen["in"] == McapInput(topics=("/a",), salvage=True, changed=("topics", "salvage"))
+    assert seen["out"] == McapOutput()  # --format cdr: given, but its default
+    assert seen["in"].reader_options(changed_only=True) == {"topics": ("/a",), "salvage": True}
+
+
+@pytest.mark.parametrize("option", [["--time-source", "auto"], ["--reorder-window", "1"], ["--format", "cdr"],
+                                    ["--output-topic", "/rnecli/joint_states"], ["--window", "11"],
+                                    ["--savgol-order", "3"], ["--dt", "0.001"], ["--torque-limits"],
+                                    ["--velocity-scale", "1.0"]])
+def test_an_option_given_with_its_default_value_changes_nothing(tmp_path, option):
+    """On a CSV → CSV run without --retime or --derive savgol these options do not apply; given
+    with their default value they change nothing, so they are accepted and the result is the same
+    (as before the options were declared in groups; any other value is a usage error)."""
+    reference, out = tmp_path / "reference.csv", tmp_path / "out.csv"
+    assert run("torques", ARM, ARM_TRAJECTORY, "-o", reference, "-q").exit_code == 0
+    result = run("torques", ARM, ARM_TRAJECTORY, "-o", out, "-q", *option)
+    assert result.exit_code == 0, result.stderr
+    assert out.read_bytes() == reference.read_bytes()
+    assert (tmp_path / "out.csv.meta.json").read_bytes() == (tmp_path / "reference.csv.meta.json").read_bytes()

@@ -19,8 +19,8 @@ from rnecli.dynamics import inverse_dynamics
 from rnecli.errors import EXIT_BAD_INPUT, EXIT_INFEASIBLE, InfeasibleError, InputError
 from rnecli.io.csv import read_csv_trajectory
 from rnecli.loaders import load_robot
-from rnecli.retime import (SAFETY, chord_parameters, coulomb_torque, distinct_waypoints, joint_limits, make_grid, retime,
-                           torque_coefficients)
+from rnecli.retime import (SAFETY, chord_parameters, coulomb_torque, distinct_waypoints, joint_limits, make_grid,
+                           retime, torque_coefficients)
 from rnecli.trajectory import central_differences, match_joints
 
 DATA = Path(__file__).resolve().parent.parent / "sample_data"
@@ -347,3 +347,53 @@ def test_cli_path_time_column_is_ignored(tmp_path):
     result = run_cli("retime", DATA / "arm7.urdf", with_time, "-o", b, "--acceleration-limit", "10", "-q")
     assert result.exit_code == 0, result.output
     assert a.read_bytes() == b.read_bytes()
+
+
+# ----- the library's whole job: rnecli.run.run_retime ------------------------------------------
+
+
+def test_library_retime_writes_the_trajectory_and_its_metadata(tmp_path):
+    """``run_retime`` does what `rnecli retime` does, file to file: the same trajectory bytes and the
+    same metadata sidecar (provenance from rnecli.provenance); nothing written when infeasible."""
+    import json
+    import os
+
+    from rnecli.provenance import file_sha256
+    from rnecli.retime import RetimeOptions
+    from rnecli.run import run_retime
+
+    robot, path = DATA / "arm7.urdf", DATA / "arm7_path.csv"
+    out = tmp_path / "lib" / "traj.csv"
+    out.parent.mkdir()
+    done = run_retime(robot, path, out, settings=RetimeOptions(acceleration_limit=10.0))
+    assert sorted(os.listdir(out.parent)) == ["traj.csv", "traj.csv.meta.json"]
+    meta = json.loads((out.parent / "traj.csv.meta.json").read_text())
+    assert meta == done.info
+    assert list(meta) == ["tool", "version", "command", "robot", "robot_sha256", "path", "params", "gravity",
+                          "friction", "duration", "grid_size", "toppra_return_code", "velocity_scale",
+                          "acceleration_limit", "effort_scale", "torque_limits", "dt", "start_velocity",
+                          "end_velocity"]
+    assert meta["robot_sha256"] == file_sha256(robot) and meta["acceleration_limit"] == 10.0
+    assert meta["duration"] == done.result.duration
+    cli_out = tmp_path / "cli" / "traj.csv"
+    cli_out.parent.mkdir()
+    assert run_cli("retime", robot, path, "-o", cli_out, "--acceleration-limit", "10", "-q").exit_code == 0
+    assert out.read_bytes() == cli_out.read_bytes()
+    assert (out.parent / "traj.csv.meta.json").read_bytes() == (cli_out.parent / "traj.csv.meta.json").read_bytes()
+    # The torques of the retimed trajectory are the ones the retiming reports it needs.
+    chunk = done.torques()
+    np.testing.assert_allclose(chunk.result.tau, done.result.effort, rtol=0, atol=1e-9)
+    with pytest.raises(InfeasibleError):
+        run_retime(robot, path, tmp_path / "none.csv", settings=RetimeOptions(acceleration_limit=10.0,
+                                                                               effort_scale=0.2))
+    assert not (tmp_path / "none.csv").exists() and not list(tmp_path.glob(".none.csv*"))
+
+
+def test_cli_infeasible_with_a_recording_leaves_no_partial_recording(tmp_path):
+    """The Rerun recording is started before retiming (a viewer that cannot start fails first); an
+    infeasible path then leaves nothing, not even the recording's temporary file."""
+    out, rrd = tmp_path / "traj.csv", tmp_path / "traj.rrd"
+    result = run_cli("retime", DATA / "arm7.urdf", DATA / "arm7_path.csv", "-o", out, "--acceleration-limit", "10",
+                     "--effort-scale", "0.2", "--rerun", rrd)
+    assert result.exit_code == EXIT_INFEASIBLE
+    assert list(tmp_path.iterdir()) == []
