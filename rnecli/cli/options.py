@@ -74,6 +74,8 @@ class OptionGroup:
                 continue
             value = ctx.params[f.name]
             values[f.name] = value
+            # Given (click knows the source) and not its default: an option given with its default
+            # value changes nothing, and the commands have always accepted it where it does not apply.
             if ctx.get_parameter_source(f.name) not in _NOT_GIVEN and value != f.default:
                 changed.append(f.name)
         values["changed"] = tuple(changed)
