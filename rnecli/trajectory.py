@@ -84,7 +84,7 @@ def check_time(time: np.ndarray, source: str | None, *, first_row: int = 1, colu
                          f"expected strictly increasing time, got {float(time[k])!r} after {float(time[k - 1])!r}")
 
 
-def check_finite(values: np.ndarray, names: Sequence[str], source: str | None, quantity: str,
+def check_finite(values: np.ndarray, names: Sequence[str], source: str | None, quantity: str | None,
                  *, first_row: int = 1) -> None:
     """Raise :class:`InputError` naming the first row and column that holds NaN or infinity.
     The column is ``<quantity>/<name>``, or ``name`` itself when ``quantity`` is None (the file's

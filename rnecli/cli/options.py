@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ..model import RobotModel
     from ..pipeline import TorqueOptions
     from ..retime import RetimeOptions
-    from ..rerun_log import RerunRecorder
+    from ..recording import RerunRecorder
     from ..session import AnalysisOptions
 
 Decorator = Callable[[Callable], Callable]
@@ -358,13 +358,13 @@ class Rerun(OptionGroup):
     changed: tuple[str, ...] = ()
 
     def recorder(self, model: RobotModel, robot, options: TorqueOptions) -> RerunRecorder | None:
-        """A :class:`~rnecli.rerun_log.RerunRecorder` as asked, or ``None``; a viewer that cannot start
+        """A :class:`~rnecli.recording.RerunRecorder` as asked, or ``None``; a viewer that cannot start
         is a :class:`ViewerError` now, before any work."""
         if self.rerun_path is None and not self.rerun_spawn:
             if self.rerun_wrenches:
                 raise click.BadParameter("needs --rerun FILE.rrd or --spawn", param_hint="--rerun-wrenches")
             return None
-        from ..rerun_log import RerunRecorder, ViewerUnavailableError
+        from ..recording import RerunRecorder, ViewerUnavailableError
         try:
             return RerunRecorder(model, robot, path=self.rerun_path, spawn=self.rerun_spawn, options=options,
                                  wrenches=self.rerun_wrenches, max_rate=self.rerun_max_rate,
