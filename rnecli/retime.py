@@ -14,7 +14,7 @@ so every limit becomes a constraint linear in (s̈, ṡ²), which toppra's reach
 * joint acceleration  |p'_j s̈ + p''_j ṡ²| ≤ α_j;
 * joint torque  τ_lo ≤ a(s) s̈ + b(s) ṡ² + c(s) ≤ τ_hi with effort·effort_scale limits, where
   a = M(q) p', b = M(q) p'' + C(q, p') p' and c = g(q) + loads + Coulomb·sign(p') come from our own
-  batched Newton–Euler (``newton-euler.md`` 3.13–3.26) over the whole grid at once:
+  batched Newton–Euler (``docs/method.md``, 3.13–3.26) over the whole grid at once:
   c = ID(q, 0, 0), a = ID(q, 0, p') − c, b = ID(q, p', p'') − c — three (N+1, dof) calls, the
   same coefficients toppra's ``JointTorqueConstraint`` would build with 3·(N+1) Python calls.
   Viscous damping b_i q̇_i is linear in ṡ, not ṡ², so it cannot enter this form: it is left out of
