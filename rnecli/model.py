@@ -2,7 +2,8 @@
 
 No I/O and no dynamics here. Loaders (:mod:`rnecli.loaders`) describe a robot as links and joints
 (:class:`LinkSpec`, :class:`JointSpec`, any joint type including fixed) and call :func:`build_model`,
-which merges fixed joints and returns a :class:`RobotModel`.
+which merges fixed joints and returns a :class:`RobotModel`. What a joint type means — its motion, its
+units — is its kind's entry in :mod:`rnecli.joints`.
 
 Conventions (SI units, radians):
 
@@ -11,7 +12,8 @@ Conventions (SI units, radians):
   at the joint origin and moves with the joint.
 * The pose of body ``i`` in its parent body ``parent[i]`` (``-1`` is the fixed base) is
   ``placement(q_i) = (joint_rotation[i], joint_translation[i]) · motion(q_i)`` with
-  ``motion = rotation by q_i about axis[i]`` (revolute) or ``translation by q_i·axis[i]`` (prismatic).
+  ``motion = rotation by q_i about axis[i]`` (revolute) or ``translation by q_i·axis[i]`` (prismatic):
+  :meth:`rnecli.joints.JointKind.placement` of ``kinds[i]``.
   ``joint_rotation[i]`` has the joint frame's axes as columns, in parent-body coordinates;
   ``joint_translation[i]`` is the joint origin in parent-body coordinates (m).
 * Inertial data of body ``i`` is in body frame ``i``: ``com`` (m), ``inertia`` about the CoM (kg·m²).
@@ -28,14 +30,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from . import joints
 from .errors import InputError, UnsupportedModelError
 
-REVOLUTE = 0
-PRISMATIC = 1
-
-#: Joint kinds rnecli moves. ``continuous`` is a revolute joint without position limits.
-MOVING_KINDS = ("revolute", "continuous", "prismatic")
-UNSUPPORTED_KINDS = ("floating", "planar")
+#: URDF joint types rnecli moves (from the registry :data:`rnecli.joints.KINDS`). ``continuous`` is a
+#: revolute joint without position limits.
+MOVING_KINDS = joints.MOVING_TYPES
+UNSUPPORTED_KINDS = joints.UNSUPPORTED_TYPES
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class RobotModel:
     name: str
     base_link: str
     joint_names: tuple[str, ...]
-    joint_kinds: tuple[str, ...]  # "revolute" | "continuous" | "prismatic"
+    joint_kinds: tuple[str, ...]  # the URDF type of each joint: "revolute" | "continuous" | "prismatic"
     link_names: tuple[str, ...]  # child link of each moving joint (the body's own frame)
     parent: np.ndarray  # (n,) int, parent body index, -1 = base
     joint_rotation: np.ndarray  # (n, 3, 3)
@@ -111,8 +112,14 @@ class RobotModel:
         return len(self.joint_names)
 
     @property
+    def kinds(self) -> tuple[joints.JointKind, ...]:
+        """Each joint's kind (:mod:`rnecli.joints`): its motion, and how the dynamics treats it."""
+        return tuple(joints.of_type(k) for k in self.joint_kinds)
+
+    @property
     def is_prismatic(self) -> np.ndarray:
-        return np.array([k == "prismatic" for k in self.joint_kinds], dtype=bool)
+        """(n,) bool: the joint's coordinate is a length (m; its generalised force in N), else an angle."""
+        return np.array([kind.linear for kind in self.kinds], dtype=bool)
 
     @property
     def independent(self) -> np.ndarray:
@@ -186,7 +193,7 @@ class JointSpec:
     frame (at q = 0) in the parent link frame."""
 
     name: str
-    kind: str  # revolute | continuous | prismatic | fixed (| floating | planar: rejected)
+    kind: str  # a URDF type: revolute | continuous | prismatic | fixed (| floating | planar: rejected)
     parent: str
     child: str
     origin_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
@@ -283,7 +290,7 @@ def build_model(description: RobotDescription) -> RobotModel:
                                         "fixed-base robot; make the joint fixed or remove it)")
         if joint.kind not in MOVING_KINDS + ("fixed",):
             raise InputError(source, f"joint '{joint.name}'", f"unknown joint type '{joint.kind}' "
-                             "(expected revolute, continuous, prismatic or fixed)")
+                             f"(expected {', '.join(MOVING_KINDS)} or fixed)")
         for role, link in (("parent", joint.parent), ("child", joint.child)):
             if link not in link_by_name:
                 raise InputError(source, f"joint '{joint.name}'", f"{role} link '{link}' is not defined")

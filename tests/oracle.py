@@ -22,14 +22,22 @@ def random_inertia(rng, mass):
     return R @ np.diag(principal) @ R.T
 
 
-def random_description(rng, n_moving=7, n_fixed=2, prismatic_fraction=0.3, tree=True, mimic=False):
-    """A random fixed-base tree: random axes, placements, inertias; revolute/prismatic mixed, some fixed joints."""
+def random_description(rng, n_moving=7, n_fixed=2, prismatic_fraction=0.3, tree=True, mimic=False, types=None):
+    """A random fixed-base tree: random axes, placements, inertias; revolute/prismatic mixed, some fixed joints.
+
+    ``types``: the URDF types to draw the moving joints from (uniformly; e.g. one joint kind's
+    ``urdf_types``) instead of the revolute/continuous/prismatic mix of ``prismatic_fraction``."""
     links = [LinkSpec("base", mass=1.0, com=rng.normal(size=3) * 0.1, inertia=random_inertia(rng, 1.0))]
     joints = []
     kinds = []
     for k in range(n_moving + n_fixed):
-        kinds.append("fixed" if k < n_fixed else ("prismatic" if rng.random() < prismatic_fraction else
-                                                   ("revolute" if rng.random() < 0.8 else "continuous")))
+        if k < n_fixed:
+            kinds.append("fixed")
+        elif types is not None:
+            kinds.append(str(rng.choice(list(types))))
+        else:
+            kinds.append("prismatic" if rng.random() < prismatic_fraction else
+                         ("revolute" if rng.random() < 0.8 else "continuous"))
     rng.shuffle(kinds)
     for k, kind in enumerate(kinds):
         parent = links[rng.integers(0, len(links))].name if tree else links[-1].name
@@ -48,12 +56,29 @@ def random_description(rng, n_moving=7, n_fixed=2, prismatic_fraction=0.3, tree=
         moving = [j for j in joints if j.kind != "fixed"]
         follower, master = moving[-1], moving[0]
         follower.mimic = (master.name, float(rng.uniform(-2, 2)), float(rng.uniform(-0.5, 0.5)))
-        follower.kind = master.kind if master.kind != "continuous" else "revolute"
+        follower.kind = master.kind if master.kind != "continuous" else "revolute"  # a mimic joint has limits
     return RobotDescription("random", links, joints, "random")
 
 
 def random_model(rng, **kwargs):
     return build_model(random_description(rng, **kwargs))
+
+
+#: Pinocchio's joint model for each joint kind of rnecli.joints.KINDS, from the joint's axis. A kind
+#: without an entry here fails every Pinocchio comparison until it is given one.
+PINOCCHIO_JOINTS = {
+    "revolute": lambda pin, axis: pin.JointModelRevoluteUnaligned(axis),
+    "prismatic": lambda pin, axis: pin.JointModelPrismaticUnaligned(axis),
+}
+
+
+def pinocchio_joint(pin, kind, axis):
+    try:
+        make = PINOCCHIO_JOINTS[kind.name]
+    except KeyError:
+        raise KeyError(f"joint kind '{kind.name}' has no Pinocchio counterpart: add it to "
+                       "tests/oracle.py PINOCCHIO_JOINTS") from None
+    return make(pin, axis)
 
 
 def pinocchio_model(model):
@@ -65,11 +90,10 @@ def pinocchio_model(model):
 
     pm = pin.Model()
     joint_id = {}
+    kinds = model.kinds
     for i in model.forward_order:
         parent = 0 if model.parent[i] < 0 else joint_id[model.parent[i]]
-        axis = model.axis[i]
-        jm = (pin.JointModelPrismaticUnaligned(axis) if model.is_prismatic[i]
-              else pin.JointModelRevoluteUnaligned(axis))
+        jm = pinocchio_joint(pin, kinds[i], model.axis[i])
         placement = pin.SE3(model.joint_rotation[i], model.joint_translation[i])
         jid = pm.addJoint(parent, jm, placement, model.joint_names[i])
         pm.appendBodyToJoint(jid, pin.Inertia(model.mass[i], model.com[i], model.inertia[i]), pin.SE3.Identity())
@@ -88,8 +112,8 @@ def pinocchio_rnea(pm, v_index, q_full, qd_full, qdd_full, gravity=(0, 0, -9.81)
     tau = np.empty((T, n))
     wrench = np.empty((T, n, 6))
     for t in range(T):
-        q = np.empty(n); v = np.empty(n); a = np.empty(n)
-        q[v_index] = q_full[t]; v[v_index] = qd_full[t]; a[v_index] = qdd_full[t]
+        q, v, a = np.empty(n), np.empty(n), np.empty(n)
+        q[v_index], v[v_index], a[v_index] = q_full[t], qd_full[t], qdd_full[t]
         if fext is None:
             out = pin.rnea(pm, data, q, v, a)
         else:

@@ -1,8 +1,15 @@
-"""The original, clear Newton–Euler implementation of ``rnecli.dynamics.rnea`` (validated against
-Pinocchio to 4e-14), kept verbatim as a second reference for the fast kernel in ``rnecli/dynamics.py``.
+"""The clear Newton–Euler implementation, kept frozen as an independent reference for the fast kernel
+(``rnecli/dynamics/recursion.py``, validated against Pinocchio to 4e-14).
 
-It builds (T, n, 3, 3) rotations and uses einsum; slow (~35 k samples/s for 7 joints) but obviously
-right line by line against ``newton-euler.md`` equations 3.13–3.26.
+One forward and one backward loop over the tree, in body coordinates, with (T, n, 3, 3) rotations
+and einsum: slow (~35 k samples/s for 7 joints) but right line by line against equations 3.13–3.26
+of ``docs/method.md``. It shares nothing with the kernel but each joint's motion, which it takes from
+the joint's kind in ``rnecli/joints.py`` as Featherstone's ``jcalc`` would: the numeric placement
+(rotation and translation as a function of q) and the motion subspace S = (s_ω, s_v), constant in
+the body frame for the kinds there. With vJ = S q̇ the generic step is ω_i = ω_{i−1} + s_ω q̇ (3.13),
+ω̇_i = ω̇_{i−1} + s_ω q̈ + ω_{i−1} × s_ω q̇ (3.14), v̇_i = v̇_{i−1} + ω̇_{i−1} × p* + ω_{i−1} × (ω_{i−1} × p*)
++ s_v q̈ + 2 ω_{i−1} × s_v q̇ (3.18), τ_i = s_ωᵀ n_i + s_vᵀ f_i (3.26): the revolute and prismatic
+cases of the text are s_v = 0 and s_ω = 0. A 1-DOF joint per body is assumed.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ def _mat_t_vec(R, v):
 
 
 def reference_joint_transforms(model: RobotModel, q_full: np.ndarray):
-    """Pose of every body in its parent body, for all samples.
+    """Pose of every body in its parent body, for all samples, from each joint kind's placement.
 
     ``q_full`` (T, n) are all moving joints' positions (rad or m), mimic joints included.
     Returns ``rotation`` (T, n, 3, 3), the body's axes in parent coordinates, and ``translation``
@@ -43,25 +50,14 @@ def reference_joint_transforms(model: RobotModel, q_full: np.ndarray):
     T, n = q_full.shape
     rotation = np.empty((T, n, 3, 3))
     translation = np.empty((T, n, 3))
-    prismatic = model.is_prismatic
-    for i in range(n):
-        a = model.axis[i]
-        J = model.joint_rotation[i]
-        if prismatic[i]:
-            rotation[:, i] = J
-            translation[:, i] = model.joint_translation[i] + np.outer(q_full[:, i], J @ a)
-        else:
-            # Rodrigues: Rot(a, q) = 1 + sin q [a]x + (1 − cos q) [a]x²
-            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            s, c = np.sin(q_full[:, i]), np.cos(q_full[:, i])
-            motion = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
-            rotation[:, i] = J @ motion
-            translation[:, i] = model.joint_translation[i]
+    for i, kind in enumerate(model.kinds):
+        rotation[:, i], translation[:, i] = kind.placement(model.joint_rotation[i], model.joint_translation[i],
+                                                           model.axis[i], q_full[:, i])
     return rotation, translation
 
 
 def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVITY,
-         body_force=None, body_moment=None):
+                   body_force=None, body_moment=None):
     """Recursive Newton–Euler on all moving joints (mimic joints as if independent), no friction.
 
     ``q_full``, ``qd_full``, ``qdd_full``: (T, n) rad, rad/s, rad/s² (m, m/s, m/s² if prismatic).
@@ -75,7 +71,10 @@ def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFA
     qdd_full = np.asarray(qdd_full, float)
     T, n = q_full.shape
     rotation, translation = reference_joint_transforms(model, q_full)
-    prismatic = model.is_prismatic
+    S = [kind.motion_subspace(model.axis[i]) for i, kind in enumerate(model.kinds)]
+    assert all(s.shape == (6, 1) for s in S), "the reference handles 1-DOF joints"
+    s_w = [s[:3, 0] for s in S]  # angular part of the motion subspace, body coordinates
+    s_v = [s[3:, 0] for s in S]  # linear part
     # Base: w_0 = ẇ_0 = 0 and v̇_0 = −g (gravity as a fictitious upward acceleration of the base).
     base_acc = -np.broadcast_to(np.asarray(gravity, float), (T, 3))
     zeros = np.zeros((T, 3))
@@ -84,32 +83,21 @@ def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFA
     dv = np.empty((T, n, 3))  # linear acceleration of the body origin, m/s²
     f = np.empty((T, n, 3))  # force on body i from its parent, N  (accumulated in the backward pass)
     m_ = np.empty((T, n, 3))  # moment on body i from its parent about its origin, N·m
-    p_child = np.empty((T, n, 3))  # parent origin → body origin, body coordinates, m (the text's p*)
 
     for i in model.forward_order:
         parent = model.parent[i]
         R = rotation[:, i]
-        a = model.axis[i]
         qd = qd_full[:, i, None]
         qdd = qdd_full[:, i, None]
         w_parent = zeros if parent < 0 else _mat_t_vec(R, w[:, parent])
         dw_parent = zeros if parent < 0 else _mat_t_vec(R, dw[:, parent])
         dv_parent = _mat_t_vec(R, base_acc if parent < 0 else dv[:, parent])
-        p = _mat_t_vec(R, translation[:, i])
-        p_child[:, i] = p
-        if prismatic[i]:
-            w[:, i] = w_parent  # (3.13)
-            dw[:, i] = dw_parent  # (3.14)
-            # (3.18), prismatic: v̇_i = z q̈ + ẇ × p* + 2 w × (z q̇) + w × (w × p*) + v̇_{i−1}
-            dv[:, i] = (a * qdd + _cross(dw_parent, p) + 2.0 * _cross(w_parent, a * qd)
-                        + _cross(w_parent, _cross(w_parent, p)) + dv_parent)
-        else:
-            # (3.18), revolute: v̇_i = ẇ × p* + w × (w × p*) + v̇_{i−1}; p* is fixed in the parent,
-            # so the parent's ẇ and w carry it.
-            dv[:, i] = _cross(dw_parent, p) + _cross(w_parent, _cross(w_parent, p)) + dv_parent
-            w[:, i] = w_parent + a * qd  # (3.13): w_i = w_{i−1} + z_{i−1} q̇_i
-            # (3.14): ẇ_i = ẇ_{i−1} + z_{i−1} q̈_i + w_{i−1} × (z_{i−1} q̇_i)
-            dw[:, i] = dw_parent + a * qdd + _cross(w_parent, a * qd)
+        p = _mat_t_vec(R, translation[:, i])  # the text's p*, parent origin → body origin, body coordinates
+        w[:, i] = w_parent + s_w[i] * qd  # (3.13)
+        dw[:, i] = dw_parent + s_w[i] * qdd + _cross(w_parent, s_w[i] * qd)  # (3.14)
+        # (3.18): v̇_i = v̇_{i−1} + ẇ_{i−1} × p* + w_{i−1} × (w_{i−1} × p*) + s_v q̈ + 2 w_{i−1} × s_v q̇
+        dv[:, i] = (dv_parent + _cross(dw_parent, p) + _cross(w_parent, _cross(w_parent, p))
+                    + s_v[i] * qdd + 2.0 * _cross(w_parent, s_v[i] * qd))
         c = model.com[i]
         inertia = model.inertia[i]
         wi, dwi = w[:, i], dw[:, i]
@@ -125,9 +113,8 @@ def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFA
 
     tau = np.empty((T, n))
     for i in reversed(model.forward_order):
-        a = model.axis[i]
-        # (3.26): τ_i = n_iᵀ z_{i−1} (revolute) or f_iᵀ z_{i−1} (prismatic); armature·q̈ is the rotor's inertia.
-        tau[:, i] = (f[:, i] if prismatic[i] else m_[:, i]) @ a + model.armature[i] * qdd_full[:, i]
+        # (3.26): τ_i = Sᵀ (n_i, f_i); armature·q̈ is the rotor's inertia.
+        tau[:, i] = m_[:, i] @ s_w[i] + f[:, i] @ s_v[i] + model.armature[i] * qdd_full[:, i]
         parent = model.parent[i]
         if parent >= 0:
             R = rotation[:, i]

@@ -147,9 +147,9 @@ def test_worker_processes_streamed_equal_one_thread_whole(tmp_path):
         assert np.array_equal(trajectory.acceleration, whole.trajectory.acceleration)
         assert np.array_equal(tau, whole.result.tau), chunk_rows
         assert np.array_equal(force, whole.result.joint_force), chunk_rows
-    from rnecli import _rnea_pool
+    from rnecli.dynamics import pool
 
-    assert 2 in _rnea_pool._pools  # the worker processes did take part
+    assert pool.status(2) is not None  # the worker processes did take part
 
 
 def test_cli_output_file_identical_with_worker_processes(tmp_path):

@@ -1,6 +1,7 @@
 """The compiled Newton–Euler kernel (rnecli.dynamics.rnea) against two independent oracles:
-the original clear implementation (tests/reference_rnea.py) and Pinocchio; and its invariance:
-bit-identical results for any block size, thread count and split of the samples."""
+the original clear implementation (tests/reference_rnea.py) and Pinocchio, for every joint kind of
+rnecli.joints; its invariance: bit-identical results for any block size, thread count and split of
+the samples; the source it shows (kernel_source); and its worker processes (rnecli.dynamics.pool)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,10 @@ import pytest
 
 from oracle import pinocchio_model, pinocchio_rnea, random_model
 from reference_rnea import reference_rnea
-from rnecli.dynamics import inverse_dynamics, rnea
+from rnecli.dynamics import inverse_dynamics, kernel_source, rnea
+from rnecli.joints import KINDS
 from rnecli.loaders import load_robot
+from rnecli.processes import start_method
 
 # Relative to the largest magnitude of each output: the kernel and the references are the same
 # arithmetic in a different order, so they agree to a few ulp (observed ≤ 1e-15); 1e-12 leaves room
@@ -44,6 +47,30 @@ def test_kernel_matches_reference_on_random_trees(seed):
             _assert_close(a, b)
 
 
+@pytest.mark.parametrize("kind", list(KINDS.values()), ids=lambda k: k.name)
+def test_every_joint_kind_matches_the_reference(kind):
+    """Trees of one joint kind only (each of its URDF types), with fixed joints, loads, armature and
+    per-sample gravity: a kind added to rnecli.joints is tested here without a new test. Pinocchio
+    checks every kind too (test_dynamics.py::test_every_joint_kind_against_pinocchio)."""
+    for seed in range(4):
+        rng = np.random.default_rng(500 + seed)
+        model = random_model(rng, n_moving=int(rng.integers(2, 9)), n_fixed=int(rng.integers(0, 3)),
+                             tree=seed % 2 == 0, types=kind.urdf_types)
+        assert set(model.kinds) == {kind}
+        model = model.replace(armature=rng.uniform(0.0, 1.0, model.n_joints))
+        T, n = 129, model.n_joints
+        q, qd, qdd = _random_motion(rng, T, n)
+        force, moment = rng.normal(size=(T, n, 3)), rng.normal(size=(T, n, 3))
+        for kwargs in ({}, {"gravity": rng.normal(size=3) * 5, "body_force": force, "body_moment": moment},
+                       {"gravity": rng.normal(size=(T, 3))}):
+            fast = rnea(model, q, qd, qdd, **kwargs)
+            for a, b in zip(fast, reference_rnea(model, q, qd, qdd, **kwargs)):
+                _assert_close(a, b)
+            again = rnea(model, q, qd, qdd, block=7, **kwargs)
+            for a, b in zip(again, fast):
+                assert np.array_equal(a, b)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_kernel_matches_pinocchio(seed):
     pytest.importorskip("pinocchio")
@@ -75,16 +102,16 @@ def test_pendulum_closed_form():
     """One revolute joint about z with gravity along −y: τ = I_o q̈ + m g l cos q (physical identity)."""
     from rnecli.model import JointSpec, LinkSpec, RobotDescription, build_model
 
-    m, l, izz = 2.5, 0.4, 0.03
+    m, length, izz = 2.5, 0.4, 0.03
     links = [LinkSpec("base", mass=0.0, com=np.zeros(3), inertia=np.zeros((3, 3))),
-             LinkSpec("arm", mass=m, com=np.array([l, 0, 0]), inertia=np.diag([0.01, 0.02, izz]))]
+             LinkSpec("arm", mass=m, com=np.array([length, 0, 0]), inertia=np.diag([0.01, 0.02, izz]))]
     joints = [JointSpec(name="j", kind="continuous", parent="base", child="arm", origin_rotation=np.eye(3),
                         origin_translation=np.zeros(3), axis=np.array([0.0, 0, 1]))]
     model = build_model(RobotDescription("pendulum", links, joints, "test"))
     q = np.linspace(-20, 20, 4001)[:, None]
     qdd = np.cos(3 * q)
     tau, _, _ = rnea(model, q, np.sin(q), qdd, gravity=(0.0, -9.81, 0.0))
-    expected = (izz + m * l * l) * qdd + m * 9.81 * l * np.cos(q)
+    expected = (izz + m * length * length) * qdd + m * 9.81 * length * np.cos(q)
     _assert_close(tau, expected, 1e-14)
 
 
@@ -143,27 +170,52 @@ def test_tiny_and_huge_robots_keep_their_relative_accuracy():
             assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
 
 
-# ----- threads ≥ 2: worker processes (rnecli._rnea_pool) ------------------------------------------
+# ----- what runs: the compiled kernel's source ----------------------------------------------------
+
+def test_kernel_source_is_the_kernel_that_runs():
+    """kernel_source shows the function rnea runs: valid Python, one line per numpy call, reading
+    the inputs and writing the outputs of the variant asked for, and the same text rnea's cache holds."""
+    model = load_robot("sample_data/gantry_prismatic.urdf")  # a prismatic robot: both kinds' steps
+    n = model.n_joints
+    source = kernel_source(model)
+    compile(source, "<kernel>", "exec")
+    assert source.startswith("def kernel(q, qd, qdd, g, bf, bm, tau, fo, mo, W):\n")
+    for i in range(n):
+        assert f"    tau_{i} = tau[{i}]\n" in source and f"    q_{i} = q[{i}]\n" in source
+        assert f"fo_{i}_0" in source and f"mo_{i}_2" in source
+    assert "bf_" not in source and "g_0" not in source  # no loads; constant gravity folded in
+    bare = kernel_source(model, wrenches=False)
+    assert "fo_" not in bare and "mo_" not in bare and bare.count("\n") < source.count("\n")
+    loaded = kernel_source(model, loads=True, gravity=np.zeros((4, 3)))
+    assert "bf_0_0 = bf[:, 0, 0]" in loaded and "g_2 = g[2]" in loaded
+    # Zero gravity folds more zeros away: fewer operations than gravity along z.
+    assert kernel_source(model, gravity=(0.0, 0.0, 0.0)).count("\n") < source.count("\n")
+    q = np.zeros((3, n))
+    rnea(model, q, q, q)
+    assert kernel_source(model) == source
+
+
+# ----- threads ≥ 2: worker processes (rnecli.dynamics.pool) ---------------------------------------
 
 @pytest.fixture
 def fresh_pools():
     """No worker pool left over from other tests, none left behind."""
-    from rnecli import _rnea_pool
+    from rnecli.dynamics import pool
 
-    _rnea_pool.shutdown()
-    yield _rnea_pool
-    _rnea_pool.shutdown()
+    pool.shutdown()
+    yield pool
+    pool.shutdown()
 
 
 def _worker_pids(pool_module, threads):
-    return [process.pid for process, _, _ in pool_module._pools[threads].workers]
+    return list(pool_module.status(threads).pids)
 
 
 @pytest.mark.parametrize("threads", [2, 3])
 def test_processes_bit_identical_with_every_input_and_output(fresh_pools, monkeypatch, threads):
     """Per-sample gravity, body loads and wrench outputs all pass through the shared slots; a slot
     too small for one block is grown, and a call longer than the slots goes in several rounds."""
-    monkeypatch.setattr(fresh_pools, "_SLOT_BYTES", 4096)  # a few samples per round
+    monkeypatch.setattr(fresh_pools, "SLOT_BYTES", 4096)  # a few samples per round
     rng = np.random.default_rng(17)
     model = random_model(rng, n_moving=6, prismatic_fraction=0.3)
     T, n = 999, model.n_joints
@@ -178,7 +230,7 @@ def test_processes_bit_identical_with_every_input_and_output(fresh_pools, monkey
                 for a, b in zip(many, one):
                     assert (a is None and b is None) or np.array_equal(a, b), (kwargs.keys(), wrenches, block)
     assert len(_worker_pids(fresh_pools, threads)) == threads - 1
-    assert fresh_pools._pools[threads].slot_bytes > 4096  # grown for the 100-sample blocks
+    assert fresh_pools.status(threads).slot_bytes > 4096  # grown for the 100-sample blocks
 
 
 def test_processes_started_from_forkserver_when_threads_run(fresh_pools):
@@ -190,7 +242,7 @@ def test_processes_started_from_forkserver_when_threads_run(fresh_pools):
     helper = threading.Thread(target=stop.wait)
     helper.start()
     try:
-        assert fresh_pools.start_method() == "forkserver"
+        assert start_method() == "forkserver"
         model = load_robot("sample_data/torso_two_arms.urdf")
         rng = np.random.default_rng(5)
         q, qd, qdd = _random_motion(rng, 3000, model.n_joints)
@@ -203,7 +255,7 @@ def test_processes_started_from_forkserver_when_threads_run(fresh_pools):
         assert np.array_equal(a, b)
 
 
-def test_worker_death_and_failure_raise_and_a_new_pool_follows(fresh_pools):
+def test_worker_death_raises_and_a_new_pool_follows(fresh_pools):
     import os
     import signal
 
@@ -216,15 +268,52 @@ def test_worker_death_and_failure_raise_and_a_new_pool_follows(fresh_pools):
     os.kill(pid, signal.SIGKILL)
     with pytest.raises(fresh_pools.WorkerError, match=f"rnea worker process {pid} died"):
         rnea(model, q, qd, qdd, threads=2, block=64, wrenches=False)
-    assert 2 not in fresh_pools._pools  # discarded, its worker reaped
+    assert fresh_pools.status(2) is None  # discarded, its worker reaped
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, 0)
     again = rnea(model, q, qd, qdd, threads=2, block=64, wrenches=False)  # a new pool
     assert np.array_equal(again[0], one[0]) and _worker_pids(fresh_pools, 2) != [pid]
-    pool = fresh_pools._pools[2]
-    pool.workers[0][1].send(("run", -1, None, 0, 0, 1))  # an unknown model: the worker reports it
-    with pytest.raises(fresh_pools.WorkerError, match="(?s)failed:.*KeyError"):
-        pool._reply(0)
+
+
+def test_a_failing_worker_raises_with_its_traceback_and_a_new_pool_follows():
+    """A worker whose computation raises reports its traceback; the call raises WorkerError naming it,
+    the pool is discarded and the next call works. The worker is made to fail by forking it while the
+    pool module's block runner is broken (this process's own share uses the real one again): in a fresh
+    interpreter, which is single-threaded, so the workers are forked and inherit the broken runner."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import numpy as np\n"
+              "from rnecli.dynamics import pool, rnea, start_workers\n"
+              "from rnecli.loaders import load_robot\n"
+              "from rnecli.processes import start_method\n"
+              "assert start_method() == 'fork'\n"
+              "real = pool.run_blocks\n"
+              "def broken(*args, **kwargs):\n"
+              "    raise RuntimeError('broken block runner')\n"
+              "pool.run_blocks = broken\n"
+              "start_workers(2)\n"
+              "pool.run_blocks = real\n"
+              "(pid,) = pool.status(2).pids\n"
+              "m = load_robot('sample_data/arm7.urdf')\n"
+              "q = np.random.default_rng(1).normal(size=(1000, 7))\n"
+              "try:\n"
+              "    rnea(m, q, q, q, threads=2, block=64)\n"
+              "except pool.WorkerError as error:\n"
+              "    print(pid, pool.status(2) is None)\n"
+              "    print(error)\n"
+              "again = rnea(m, q, q, q, threads=2, block=64)[0]\n"
+              "print('same', bool(np.array_equal(again, rnea(m, q, q, q)[0])), pool.status(2).pids != (pid,))\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert done.returncode == 0, done.stderr
+    first, *message = done.stdout.splitlines()
+    pid, discarded = first.split()
+    assert discarded == "True"
+    text = "\n".join(message)
+    assert f"rnea worker process {pid} failed:" in text and "RuntimeError: broken block runner" in text
+    assert message[-1] == "same True True"
 
 
 def test_workers_exit_with_the_parent(tmp_path):
@@ -237,12 +326,11 @@ def test_workers_exit_with_the_parent(tmp_path):
 
     script = ("import numpy as np\n"
               "from rnecli.loaders import load_robot\n"
-              "from rnecli.dynamics import rnea\n"
-              "from rnecli import _rnea_pool\n"
+              "from rnecli.dynamics import pool, rnea\n"
               "m = load_robot('sample_data/arm7.urdf')\n"
               "q = np.zeros((5000, 7))\n"
               "rnea(m, q, q, q, threads=2)\n"
-              "print(*[p.pid for p, _, _ in _rnea_pool._pools[2].workers])\n")
+              "print(*pool.status(2).pids)\n")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
                           env={**os.environ, "PYTHONPATH": os.getcwd()})
     assert done.returncode == 0 and done.stderr == "", done.stderr
@@ -291,10 +379,10 @@ def test_worker_processes_stopped_when_a_multiprocessing_child_exits(fresh_pools
 
 
 def _use_workers_and_report():
-    from rnecli import _rnea_pool
+    from rnecli.dynamics import pool
 
     model = load_robot("sample_data/arm7.urdf")
     q = np.zeros((3000, model.n_joints))
     rnea(model, q, q, q, threads=2, block=512)
-    workers = _rnea_pool._pools[2].workers
-    return [process.pid for process, _, _ in workers], [shm.name.lstrip("/") for _, _, shm in workers]
+    status = pool.status(2)
+    return list(status.pids), list(status.slot_names)

@@ -10,7 +10,8 @@ values come from its objects.
 Conventions, as the URDF specification states them: ``rpy`` is roll, pitch, yaw about the fixed
 x, y, z axes, R = Rz(yaw)·Ry(pitch)·Rx(roll); the inertia is about the CoM, in the axes of the
 ``<inertial><origin>`` frame; ``<axis>`` defaults to (1, 0, 0); a link without ``<inertial>`` is
-massless; a missing limit is no limit.
+massless; a missing limit is no limit. Joint types are checked by :func:`rnecli.model.build_model`
+against the registry of joint kinds (:mod:`rnecli.joints`): a new kind needs no edit here.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import joints
 from ..errors import InputError
 from ..model import JointSpec, LinkSpec, RobotDescription
 
@@ -161,7 +163,7 @@ def _joint_spec(joint) -> JointSpec:
     limits = dict(lower=-np.inf, upper=np.inf, effort=np.inf, velocity=np.inf)
     if limit is not None:
         limits = {key: _value(getattr(limit, key), default) for key, default in limits.items()}
-    if joint.type == "continuous":
+    if joints.is_unlimited(joint.type):  # continuous: no position limits, whatever <limit> says
         limits["lower"], limits["upper"] = -np.inf, np.inf
     mimic = None
     if joint.mimic is not None:

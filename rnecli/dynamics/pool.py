@@ -9,8 +9,8 @@ Design (one small pool per worker count, started lazily on first use and kept fo
 * each worker owns one shared-memory *slot* (:class:`multiprocessing.shared_memory.SharedMemory`)
   holding its inputs (q, q̇, q̈, and gravity / body loads when per-sample) and outputs (τ, joint
   force and moment) for up to ``capacity`` samples, laid out by :func:`_layout`;
-* the model's kernel constants (:class:`rnecli.dynamics._Plan`, without its compiled kernels) are
-  sent to a worker once per model; the worker traces and compiles the same kernel itself;
+* the model's kernel constants (a :class:`rnecli.dynamics.plan.Plan`, without its compiled kernels)
+  are sent to a worker once per model; the worker traces and compiles the same kernel itself;
 * per round, the parent copies each worker's share of the inputs into its slot (plain row copies),
   sends ``(model token, kernel key, sample count, block)`` through a pipe, computes its own share
   in-process meanwhile, then waits for every worker's reply and copies their outputs out.
@@ -25,6 +25,8 @@ otherwise from the ``forkserver`` (forking a multi-threaded process can deadlock
 are daemonic, ignore Ctrl-C (the parent handles it), exit when their pipe closes (parent gone), and
 are stopped and joined at interpreter exit (no zombies). A worker that dies or fails makes the call
 raise :class:`WorkerError` naming it; the pool is then discarded and the next call starts a new one.
+
+:func:`status` tells what runs (worker pids, shared-memory slots), for tests and diagnostics.
 """
 
 from __future__ import annotations
@@ -33,13 +35,18 @@ import atexit
 import os
 import queue
 import threading
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from .processes import start_method
+from ..processes import start_method
+from .blocks import run_blocks
+from .plan import Plan
+from .recursion import kernel
 
-_SLOT_BYTES = 16 << 20  # shared memory per worker; a round moves up to this much per worker
-_MODELS_KEPT = 8  # kernel plans a worker keeps (one per model recently used)
+SLOT_BYTES = 16 << 20  # shared memory per worker at the start; a round moves up to this much per worker
+MODELS_KEPT = 8  # kernel plans a worker keeps (one per model recently used)
 
 
 class WorkerError(RuntimeError):
@@ -48,7 +55,7 @@ class WorkerError(RuntimeError):
 
 def _layout(n: int, capacity: int, g_array: bool, loads: bool, wrenches: bool):
     """(name, shape, byte offset) of each array in a slot for ``capacity`` samples of ``n`` joints."""
-    shapes = [("q", (capacity, n)), ("qd", (capacity, n)), ("qdd", (capacity, n))]
+    shapes: list[tuple[str, tuple[int, ...]]] = [("q", (capacity, n)), ("qd", (capacity, n)), ("qdd", (capacity, n))]
     if g_array:
         shapes.append(("g", (capacity, 3)))
     if loads:
@@ -78,12 +85,10 @@ def _worker_main(conn) -> None:
     import signal
     from multiprocessing import shared_memory
 
-    from .dynamics import _run_blocks
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    plans: dict = {}  # token → _Plan (insertion order = age)
+    plans: dict = {}  # token → Plan (insertion order = age)
     shm = None
-    workspaces = queue.SimpleQueue()
+    workspaces: queue.SimpleQueue = queue.SimpleQueue()
     workspace_key = None
     try:
         while True:
@@ -99,7 +104,7 @@ def _worker_main(conn) -> None:
                 if kind == "plan":
                     _, token, plan = message
                     plans[token] = plan
-                    while len(plans) > _MODELS_KEPT:
+                    while len(plans) > MODELS_KEPT:
                         plans.pop(next(iter(plans)))
                     continue  # no reply: the pipe keeps order, the next "run" uses it
                 if kind == "attach":
@@ -110,15 +115,15 @@ def _worker_main(conn) -> None:
                     continue
                 _, token, key, capacity, size, block = message  # "run"
                 plan = plans[token]
-                kernel, n_buffers, _ = plan.kernel(*key)
+                compiled = kernel(plan, *key)
                 base, loads, wrenches = key
                 g_array = base == ("array",) * 3
+                assert shm is not None, "a run request before the slot was attached"
                 v = _views(shm.buf, _layout(plan.n, capacity, g_array, loads, wrenches))
                 if workspace_key != (token, key, block):  # scratch buffers fit one kernel
                     workspaces, workspace_key = queue.SimpleQueue(), (token, key, block)
-                _run_blocks(kernel, n_buffers,
-                            (v["q"], v["qd"], v["qdd"], v.get("g"), v.get("bf"), v.get("bm")),
-                            (v["tau"], v.get("force"), v.get("moment")), 0, size, block, workspaces)
+                run_blocks(compiled, (v["q"], v["qd"], v["qdd"], v.get("g"), v.get("bf"), v.get("bm")),
+                           (v["tau"], v.get("force"), v.get("moment")), 0, size, block, workspaces)
                 del v
                 conn.send(("ok",))
             except Exception:  # report it; the parent raises WorkerError
@@ -144,12 +149,12 @@ class _Pool:
         self.pid = os.getpid()
         self.lock = threading.Lock()  # one call at a time: the pipes carry one request each
         method = start_method()
-        context = multiprocessing.get_context(method)
+        context: Any = multiprocessing.get_context(method)
         if method == "forkserver":  # a no-op once the server runs (e.g. started by rnecli.batch)
-            context.set_forkserver_preload(["numpy", "rnecli.dynamics", "rnecli._rnea_pool"])
+            context.set_forkserver_preload(["numpy", "rnecli.dynamics", "rnecli.dynamics.pool"])
         self.workers = []  # (process, connection, shared memory)
         self.sent: list[set] = []
-        self.slot_bytes = _SLOT_BYTES
+        self.slot_bytes = SLOT_BYTES
         try:
             for _ in range(n_workers):
                 # The slot first: that starts the resource tracker, which the worker then shares,
@@ -207,16 +212,14 @@ class _Pool:
             self._reply(k)
         self.slot_bytes = size
 
-    def run(self, plan, key, block, inputs, outputs) -> None:
+    def run(self, plan: Plan, key, block, inputs, outputs) -> None:
         try:
             self._run(plan, key, block, inputs, outputs)
         except BaseException:  # a worker died or failed, or Ctrl-C: replies may be outstanding
             _discard(self)
             raise
 
-    def _run(self, plan, key, block, inputs, outputs) -> None:
-        from .dynamics import _Plan, _run_blocks
-
+    def _run(self, plan: Plan, key, block, inputs, outputs) -> None:
         base, loads, wrenches = key
         T, n = inputs[0].shape
         g_array = inputs[3] is not None
@@ -229,10 +232,10 @@ class _Pool:
         token = plan.token
         for k in range(len(self.workers)):
             if token not in self.sent[k]:
-                self._send(k, ("plan", token, _Plan(plan.joints, plan.n, token=token)))  # without kernels
+                self._send(k, ("plan", token, plan.without_kernels()))
                 self.sent[k].add(token)
-        kernel, n_buffers, _ = plan.kernel(*key)
-        workspaces = queue.SimpleQueue()
+        compiled = kernel(plan, *key)
+        workspaces: queue.SimpleQueue = queue.SimpleQueue()
         parties = len(self.workers) + 1
         names_in = ["q", "qd", "qdd", "g", "bf", "bm"]
         names_out = ["tau", "force", "moment"]
@@ -255,7 +258,7 @@ class _Pool:
                     if array is not None:
                         np.copyto(v[name][:size], array[first:first + size])
                 self._send(k, ("run", token, key, capacity, size, block))
-            _run_blocks(kernel, n_buffers, inputs, outputs, at, start + total, block, workspaces)
+            run_blocks(compiled, inputs, outputs, at, start + total, block, workspaces)
             for k, _, _ in ranges:
                 self._reply(k)
             for k, first, size in ranges:
@@ -268,7 +271,7 @@ class _Pool:
 
     def close(self) -> None:
         """Stop the workers (politely, then by force), reap them, free the shared memory."""
-        for process, conn, _ in self.workers:
+        for _, conn, _ in self.workers:
             try:
                 conn.send(None)
             except (OSError, ValueError):
@@ -309,8 +312,8 @@ def _discard(pool: _Pool) -> None:
     pool.close()
 
 
-def run(plan, key, threads: int, block: int, inputs, outputs) -> bool:
-    """Compute ``outputs`` from ``inputs`` (see :func:`rnecli.dynamics._run_blocks`) with this process
+def run(plan: Plan, key, threads: int, block: int, inputs, outputs) -> bool:
+    """Compute ``outputs`` from ``inputs`` (see :func:`rnecli.dynamics.blocks.run_blocks`) with this process
     and ``threads`` − 1 workers. False (nothing done) where worker processes cannot be started here
     (a daemonic process may not have children): the caller then computes in-process."""
     pool = start(threads)
@@ -345,6 +348,27 @@ def start(threads: int):
             pool = _pools[threads] = _Pool(threads - 1)
             _register_finalizer()
     return pool
+
+
+@dataclass(frozen=True)
+class PoolStatus:
+    """What runs for one worker count: the workers' process ids, the names of their shared-memory
+    slots (as under /dev/shm) and the slots' size in bytes."""
+
+    pids: tuple[int, ...]
+    slot_names: tuple[str, ...]
+    slot_bytes: int
+
+
+def status(threads: int) -> PoolStatus | None:
+    """The pool of this process for ``threads``, or None if none runs (never started, shut down, or
+    discarded after a worker failed)."""
+    with _lock:
+        pool = _pools.get(threads)
+        if pool is None or pool.pid != os.getpid():
+            return None
+        return PoolStatus(tuple(process.pid for process, _, _ in pool.workers),
+                          tuple(shm.name.lstrip("/") for _, _, shm in pool.workers), pool.slot_bytes)
 
 
 def shutdown() -> None:

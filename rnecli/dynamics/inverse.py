@@ -1,0 +1,191 @@
+"""Inverse dynamics of a :class:`~rnecli.model.RobotModel`, batched over time: the public entry points.
+
+:func:`rnea` runs the compiled recursion (:mod:`rnecli.dynamics.recursion`) on all moving joints,
+block by block (:mod:`rnecli.dynamics.blocks`), in this process or shared with worker processes
+(:mod:`rnecli.dynamics.pool`). :func:`inverse_dynamics` is the trajectory-level call: independent
+joints in and out (mimic joints expanded and reduced, :mod:`rnecli.dynamics.mimic`), external loads
+on any link, viscous and Coulomb friction.
+
+Arrays: per-joint series are (T, n); per-joint vectors (T, n, 3). The Python loops run over joints
+only; every operation works on all samples of a block at once. SI units, radians.
+"""
+
+from __future__ import annotations
+
+import queue
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..defaults import GRAVITY
+from ..errors import InputError
+from ..model import RobotModel
+from . import pool
+from .blocks import BLOCK, run_blocks
+from .kinematics import cross_rows
+from .mimic import expand_mimic, reduce_mimic
+from .plan import plan_for
+from .recursion import base_acceleration, kernel
+
+DEFAULT_GRAVITY = GRAVITY  # m/s², in the base frame
+
+
+@dataclass(frozen=True)
+class ExternalWrench:
+    """A load on a link: the force (N) and moment (N·m) that the link exerts on its environment
+    (the text's f_{n+1}, n_{n+1}), in the link's frame, moment about the link frame's origin.
+
+    ``force`` and ``moment`` are (3,) constants or (T, 3) series.
+    """
+
+    link: str
+    force: np.ndarray
+    moment: np.ndarray
+
+
+@dataclass(frozen=True)
+class InverseDynamicsResult:
+    """``tau`` (T, dof): generalised force of each independent joint, N·m (revolute) or N
+    (prismatic). With ``wrenches=True``, ``joint_force``/``joint_moment`` (T, dof, 3): the force (N)
+    and moment (N·m, about the joint origin) that the parent exerts on the joint's child body
+    (the text's f_i, n_i), in the child link's frame."""
+
+    tau: np.ndarray
+    joint_force: np.ndarray | None = None
+    joint_moment: np.ndarray | None = None
+
+
+def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVITY,
+         body_force=None, body_moment=None, wrenches: bool = True, threads: int = 1, block: int = BLOCK):
+    """Recursive Newton–Euler on all moving joints (mimic joints as if independent), no friction.
+
+    ``q_full``, ``qd_full``, ``qdd_full``: (T, n) rad, rad/s, rad/s² (m, m/s, m/s² if prismatic).
+    ``gravity``: (3,) (or (T, 3)) m/s² in the base frame. ``body_force``/``body_moment``: (T, n, 3) or
+    None, the load each body exerts on its environment (N, N·m about the body origin), body coordinates.
+    Returns ``tau`` (T, n) including armature·q̈, and the joint reaction ``force``, ``moment`` (T, n, 3)
+    exerted on each body by its parent, in body coordinates, moment about the body origin (None, None
+    with ``wrenches=False``, which saves their cost).
+
+    ``threads``: with 2 or more, the samples are shared between this process and ``threads`` − 1
+    worker processes (started on first use, kept for later calls; inputs and outputs pass through
+    shared memory) — see :mod:`rnecli.dynamics.pool`. The result is bit-identical for any ``threads``
+    and ``block``, and for any split of the samples into calls.
+    """
+    q_full = np.asarray(q_full, float)
+    qd_full = np.asarray(qd_full, float)
+    qdd_full = np.asarray(qdd_full, float)
+    T, n = q_full.shape
+    plan = plan_for(model)
+    g = np.asarray(gravity, float)
+    tau = np.empty((T, n))
+    force = moment = None
+    if wrenches:
+        force = np.empty((T, n, 3))
+        moment = np.empty((T, n, 3))
+    if T == 0 or n == 0:
+        tau.fill(0.0)
+        if force is not None and moment is not None:
+            force.fill(0.0)
+            moment.fill(0.0)
+        return tau, force, moment
+    block = max(1, int(block))
+    starts = list(range(0, T, block))
+    # Base: w_0 = ẇ_0 = 0 and v̇_0 = −g (gravity as a fictitious upward acceleration of the base).
+    base = base_acceleration(g)
+    loads = body_force is not None
+    compiled = kernel(plan, base, loads, wrenches)
+    inputs = (q_full, qd_full, qdd_full, None if g.ndim == 1 else g, body_force, body_moment)
+    outputs = (tau, force, moment)
+    threads = max(1, int(threads))
+    if threads > 1 and len(starts) > 1:
+        if pool.run(plan, (base, loads, wrenches), threads, block, inputs, outputs):
+            return tau, force, moment
+    workspaces: queue.SimpleQueue = queue.SimpleQueue()
+    for start in starts:
+        run_blocks(compiled, inputs, outputs, start, min(start + block, T), block, workspaces)
+    return tau, force, moment
+
+
+def start_workers(threads: int) -> None:
+    """Start the worker processes that ``rnea(..., threads=threads)`` uses (they start on first use
+    otherwise). Cheaper early in a program, while the process is small (see
+    :func:`rnecli.dynamics.pool.start`); a no-op for ``threads`` < 2 or when already started."""
+    if int(threads) > 1:
+        pool.start(int(threads))
+
+
+def friction_torque(model: RobotModel, qd_full: np.ndarray) -> np.ndarray:
+    """(T, n) joint friction: viscous b_i q̇_i (3.26) plus Coulomb friction·sign(q̇_i)."""
+    qd_full = np.asarray(qd_full, float)
+    return model.damping * qd_full + model.friction * np.sign(qd_full)
+
+
+def joint_friction(model: RobotModel, qd: np.ndarray) -> np.ndarray:
+    """(T, dof) friction of the independent joints at independent-joint velocities ``qd`` (T, dof): every
+    moving joint's viscous and Coulomb friction (:func:`friction_torque`), a mimic joint's acting on its
+    master through its multiplier."""
+    return reduce_mimic(model, friction_torque(model, expand_mimic(model, qd, derivative=True)))
+
+
+def body_loads(model: RobotModel, wrenches: Sequence[ExternalWrench], T: int):
+    """Sum external wrenches into per-body (T, n, 3) force and moment arrays, body coordinates.
+
+    A wrench on a link fixed to a body is moved to the body origin: f_b = R f, n_b = R n + p × R f.
+    Loads on links fixed to the base are carried by the base and change no joint torque.
+    """
+    force = np.zeros((T, model.n_joints, 3))
+    moment = np.zeros((T, model.n_joints, 3))
+    for wrench in wrenches:
+        frame = model.frame(wrench.link)
+        f = np.broadcast_to(np.asarray(wrench.force, float), (T, 3))
+        m = np.broadcast_to(np.asarray(wrench.moment, float), (T, 3))
+        if frame.body < 0:
+            continue
+        f_body = f @ frame.rotation.T
+        force[:, frame.body] += f_body
+        moment[:, frame.body] += m @ frame.rotation.T + cross_rows(frame.translation, f_body)
+    return force, moment
+
+
+def _check_series(name, array, T, dof):
+    array = np.asarray(array, float)
+    if array.ndim != 2 or array.shape != (T, dof):
+        raise InputError(None, name, f"expected an array of shape ({T}, {dof}), got {array.shape}")
+    return array
+
+
+def inverse_dynamics(model: RobotModel, q, qd, qdd, *, gravity=DEFAULT_GRAVITY,
+                     external_wrenches: Sequence[ExternalWrench] = (), friction: bool = True,
+                     wrenches: bool = False, threads: int = 1) -> InverseDynamicsResult:
+    """Joint generalised forces along a trajectory of the independent joints.
+
+    ``q``, ``qd``, ``qdd``: (T, dof) in the model's independent-joint order (rad, rad/s, rad/s²;
+    m, m/s, m/s² for prismatic joints). ``gravity``: (3,) m/s², base frame.
+    ``friction``: add viscous b_i q̇_i and Coulomb friction·sign(q̇_i) (3.26).
+    ``threads``: parallel workers for the dynamics (processes; same result for any number).
+    Returns :class:`InverseDynamicsResult`.
+    """
+    q = np.asarray(q, float)
+    if q.ndim != 2:
+        raise InputError(None, "q", f"expected a (T, {model.dof}) array, got shape {q.shape}")
+    T, dof = q.shape[0], model.dof
+    q = _check_series("q", q, T, dof)
+    qd = _check_series("qd", qd, T, dof)
+    qdd = _check_series("qdd", qdd, T, dof)
+    q_full = expand_mimic(model, q)
+    qd_full = expand_mimic(model, qd, derivative=True)
+    qdd_full = expand_mimic(model, qdd, derivative=True)
+    body_force = body_moment = None
+    if external_wrenches:
+        body_force, body_moment = body_loads(model, external_wrenches, T)
+    tau_full, force, moment = rnea(model, q_full, qd_full, qdd_full, gravity=gravity,
+                                   body_force=body_force, body_moment=body_moment, wrenches=wrenches,
+                                   threads=threads)
+    if friction:
+        tau_full = tau_full + friction_torque(model, qd_full)
+    tau = reduce_mimic(model, tau_full)
+    if not wrenches or force is None or moment is None:
+        return InverseDynamicsResult(tau)
+    independent = model.independent
+    return InverseDynamicsResult(tau, force[:, independent], moment[:, independent])
