@@ -316,6 +316,17 @@ def test_a_failing_worker_raises_with_its_traceback_and_a_new_pool_follows():
     assert message[-1] == "same True True"
 
 
+def test_workers_forget_no_model_the_parent_thinks_they_hold(fresh_pools):
+    """A worker keeps the plans of the MODELS_KEPT models it used last: a model used again after more
+    than that many others is sent again (it used to fail in the worker with a KeyError)."""
+    models = [random_model(np.random.default_rng(40 + k), n_moving=3) for k in range(fresh_pools.MODELS_KEPT + 2)]
+    for model in models + models[:2]:
+        q, qd, qdd = _random_motion(np.random.default_rng(1), 300, model.n_joints)
+        many = rnea(model, q, qd, qdd, threads=2, block=32)
+        for a, b in zip(many, rnea(model, q, qd, qdd)):
+            assert np.array_equal(a, b)
+
+
 def test_workers_exit_with_the_parent(tmp_path):
     """A program that used threads=2 exits promptly with status 0, no warning on stderr (no leaked
     shared memory), and its workers are gone."""

@@ -153,7 +153,7 @@ class _Pool:
         if method == "forkserver":  # a no-op once the server runs (e.g. started by rnecli.batch)
             context.set_forkserver_preload(["numpy", "rnecli.dynamics", "rnecli.dynamics.pool"])
         self.workers = []  # (process, connection, shared memory)
-        self.sent: list[set] = []
+        self.sent: list[dict] = []  # per worker: the tokens of the plans it holds, oldest first
         self.slot_bytes = SLOT_BYTES
         try:
             for _ in range(n_workers):
@@ -170,7 +170,7 @@ class _Pool:
                     raise
                 child_end.close()
                 self.workers.append((process, parent_end, shm))
-                self.sent.append(set())
+                self.sent.append({})
                 parent_end.send(("attach", shm.name))
             for k in range(n_workers):
                 self._reply(k)
@@ -233,7 +233,11 @@ class _Pool:
         for k in range(len(self.workers)):
             if token not in self.sent[k]:
                 self._send(k, ("plan", token, plan.without_kernels()))
-                self.sent[k].add(token)
+                # The worker keeps the MODELS_KEPT plans it received last and forgets the oldest:
+                # forget it here too, so that it is sent again when that model comes back.
+                self.sent[k][token] = None
+                while len(self.sent[k]) > MODELS_KEPT:
+                    self.sent[k].pop(next(iter(self.sent[k])))
         compiled = kernel(plan, *key)
         workspaces: queue.SimpleQueue = queue.SimpleQueue()
         parties = len(self.workers) + 1
