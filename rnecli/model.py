@@ -182,7 +182,7 @@ class LinkSpec:
 
     name: str
     mass: float = 0.0  # kg
-    com: Sequence[float] = (0.0, 0.0, 0.0)  # m
+    com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0)  # m
     inertia: np.ndarray | None = None  # (3, 3) kg·m² about the CoM, link axes (None = zero)
     inertia_rotation: np.ndarray | None = None  # (3, 3) axes of the inertial frame in the link frame
 
@@ -197,8 +197,8 @@ class JointSpec:
     parent: str
     child: str
     origin_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
-    origin_translation: Sequence[float] = (0.0, 0.0, 0.0)
-    axis: Sequence[float] = (1.0, 0.0, 0.0)
+    origin_translation: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0)
+    axis: Sequence[float] | np.ndarray = (1.0, 0.0, 0.0)
     damping: float = 0.0
     friction: float = 0.0
     armature: float = 0.0
@@ -222,12 +222,12 @@ def combine_inertias(parts):
     """
     total = sum(m for m, _, _ in parts)
     if total <= 0.0:
-        return 0.0, np.zeros(3), sum((I for _, _, I in parts), np.zeros((3, 3)))
+        return 0.0, np.zeros(3), sum((inertia for _, _, inertia in parts), np.zeros((3, 3)))
     center = sum(m * np.asarray(c) for m, c, _ in parts) / total
     inertia = np.zeros((3, 3))
-    for m, c, I in parts:
+    for m, c, inertia_k in parts:
         d = np.asarray(c) - center
-        inertia += I + m * (d @ d * np.eye(3) - np.outer(d, d))
+        inertia += inertia_k + m * (d @ d * np.eye(3) - np.outer(d, d))
     return total, center, inertia
 
 
@@ -271,16 +271,49 @@ def build_model(description: RobotDescription) -> RobotModel:
     lumped into that body (parallel-axis theorem) and its frame kept in ``RobotModel.frames``.
     Raises :class:`InputError` on a description that is not a single fixed-base tree.
     """
-    name, links, joints, source = (description.name, description.links, description.joints,
-                                   description.source)
-    link_by_name = {}
-    for link in links:
+    source = description.source
+    child_joint, base = _check_tree(description)
+    moving = [j for j in description.joints if j.kind in MOVING_KINDS]
+    index_of = {j.name: i for i, j in enumerate(moving)}
+    warnings: list[str] = []
+    frames = _link_frames(description, child_joint, base, index_of)
+    parent, joint_rotation, joint_translation, axis = _joint_placements(moving, frames, warnings)
+    mass, com, inertia, base_mass = _merged_inertias(description.links, moving, frames, warnings)
+    mimic_master, mimic_multiplier, mimic_offset = _mimic_map(moving, index_of, source)
+    _limit_warnings(moving, warnings)
+    lower, upper = _position_limits(moving)
+    return RobotModel(
+        name=description.name, base_link=base, source=source,
+        joint_names=tuple(j.name for j in moving), joint_kinds=tuple(j.kind for j in moving),
+        link_names=tuple(j.child for j in moving), parent=parent,
+        joint_rotation=joint_rotation, joint_translation=joint_translation, axis=axis,
+        mass=mass, com=com, inertia=inertia,
+        damping=_column(moving, "damping"), friction=_column(moving, "friction"),
+        armature=_column(moving, "armature"), lower=lower, upper=upper,
+        velocity_limit=_column(moving, "velocity"), effort_limit=_column(moving, "effort"),
+        acceleration_limit=_column(moving, "acceleration"),
+        mimic_master=mimic_master, mimic_multiplier=mimic_multiplier, mimic_offset=mimic_offset,
+        frames=frames, base_mass=base_mass, warnings=tuple(warnings),
+    )
+
+
+def _column(moving: list[JointSpec], name: str) -> np.ndarray:
+    """(n,) float: the joint attribute ``name`` of each moving joint."""
+    return np.array([getattr(j, name) for j in moving], float)
+
+
+def _check_tree(description: RobotDescription) -> tuple[dict[str, JointSpec], str]:
+    """Names defined once, joint types known, links defined, each link the child of at most one joint,
+    one root. Returns the joint of each child link, and the root (base) link."""
+    source = description.source
+    link_by_name: dict[str, LinkSpec] = {}
+    for link in description.links:
         if link.name in link_by_name:
             raise InputError(source, f"link '{link.name}'", "defined twice")
         link_by_name[link.name] = link
     names = set()
-    child_joint = {}
-    for joint in joints:
+    child_joint: dict[str, JointSpec] = {}
+    for joint in description.joints:
         if joint.name in names:
             raise InputError(source, f"joint '{joint.name}'", "defined twice")
         names.add(joint.name)
@@ -291,31 +324,32 @@ def build_model(description: RobotDescription) -> RobotModel:
         if joint.kind not in MOVING_KINDS + ("fixed",):
             raise InputError(source, f"joint '{joint.name}'", f"unknown joint type '{joint.kind}' "
                              f"(expected {', '.join(MOVING_KINDS)} or fixed)")
-        for role, link in (("parent", joint.parent), ("child", joint.child)):
-            if link not in link_by_name:
-                raise InputError(source, f"joint '{joint.name}'", f"{role} link '{link}' is not defined")
+        for role, link_name in (("parent", joint.parent), ("child", joint.child)):
+            if link_name not in link_by_name:
+                raise InputError(source, f"joint '{joint.name}'", f"{role} link '{link_name}' is not defined")
         if joint.child in child_joint:
             raise InputError(source, f"link '{joint.child}'",
                              f"is the child of two joints ('{child_joint[joint.child].name}' and "
                              f"'{joint.name}'): not a tree")
         child_joint[joint.child] = joint
-    roots = [link.name for link in links if link.name not in child_joint]
+    roots = [link.name for link in description.links if link.name not in child_joint]
     if len(roots) != 1:
         raise InputError(source, "links", f"expected exactly one root link, found {len(roots)}"
                          + (f" ({', '.join(roots)})" if roots else " (the joints form a cycle)"))
-    base = roots[0]
+    return child_joint, roots[0]
 
-    moving = [j for j in joints if j.kind in MOVING_KINDS]
-    index_of = {j.name: i for i, j in enumerate(moving)}
-    warnings: list[str] = []
 
-    # Each link's body and pose in that body frame, found by walking up through fixed joints.
+def _link_frames(description: RobotDescription, child_joint: dict[str, JointSpec], base: str,
+                 index_of: dict[str, int]) -> dict[str, Frame]:
+    """Each link's body and pose in that body's frame, found by walking up through fixed joints: a
+    moving joint's child is its body's own frame; a fixed joint composes its origin onto its parent's."""
+    source = description.source
     placement: dict[str, Frame] = {base: Frame(-1, np.eye(3), np.zeros(3))}
 
     def frame_of(link_name: str, depth: int = 0) -> Frame:
         if link_name in placement:
             return placement[link_name]
-        if depth > len(joints):
+        if depth > len(description.joints):
             raise InputError(source, f"link '{link_name}'", "the joints form a cycle")
         joint = child_joint[link_name]
         if joint.kind != "fixed":
@@ -328,16 +362,21 @@ def build_model(description: RobotDescription) -> RobotModel:
         placement[link_name] = frame
         return frame
 
-    for link in links:
+    for link in description.links:
         frame_of(link.name)
+    return placement
 
+
+def _joint_placements(moving: list[JointSpec], frames: dict[str, Frame], warnings: list[str]):
+    """Each moving joint's parent body, joint frame in that body (origins composed through the fixed
+    joints above it) and unit axis; a zero-length axis is warned about and moves nothing."""
     n = len(moving)
     parent = np.full(n, -1, dtype=np.intp)
     joint_rotation = np.zeros((n, 3, 3))
     joint_translation = np.zeros((n, 3))
     axis = np.zeros((n, 3))
     for i, joint in enumerate(moving):
-        up = placement[joint.parent]
+        up = frames[joint.parent]
         parent[i] = up.body
         joint_rotation[i] = up.rotation @ np.asarray(joint.origin_rotation, float)
         joint_translation[i] = up.rotation @ np.asarray(joint.origin_translation, float) + up.translation
@@ -348,11 +387,19 @@ def build_model(description: RobotDescription) -> RobotModel:
             axis[i] = 0.0
         else:
             axis[i] = a / norm
+    return parent, joint_rotation, joint_translation, axis
 
+
+def _merged_inertias(links: list[LinkSpec], moving: list[JointSpec], frames: dict[str, Frame],
+                     warnings: list[str]):
+    """Each body's mass, CoM and inertia about the CoM (body frame): its links' inertial data combined
+    by the parallel-axis theorem; links on the base add to ``base_mass`` only. Every link's data is
+    checked (:func:`inertia_warnings`) and a body without positive mass is warned about."""
+    n = len(moving)
     parts: list[list] = [[] for _ in range(n)]
     base_mass = 0.0
     for link in links:
-        frame = placement[link.name]
+        frame = frames[link.name]
         inertia = np.zeros((3, 3)) if link.inertia is None else np.asarray(link.inertia, float)
         if link.inertia_rotation is not None:
             inertia = link.inertia_rotation @ inertia @ link.inertia_rotation.T
@@ -369,11 +416,17 @@ def build_model(description: RobotDescription) -> RobotModel:
     for i in range(n):
         mass[i], com[i], inertia[i] = combine_inertias(parts[i]) if parts[i] else (0.0, np.zeros(3), np.zeros((3, 3)))
         if mass[i] <= 0.0:
-            merged = [link.name for link in links if placement[link.name].body == i and link.name != moving[i].child]
+            merged = [link.name for link in links if frames[link.name].body == i and link.name != moving[i].child]
             also = f", with fixed link(s) {', '.join(repr(m) for m in merged)} merged in" if merged else ""
             warnings.append(f"joint '{moving[i].name}': the body it moves (link '{moving[i].child}'{also}) "
                             "has no positive mass")
+    return mass, com, inertia, base_mass
 
+
+def _mimic_map(moving: list[JointSpec], index_of: dict[str, int], source: str | None):
+    """Each mimic joint's independent master (chains of mimics resolved to the joint at their end),
+    multiplier and offset, q_m = k·q_master + offset; master −1, k = 1, offset 0 for the others."""
+    n = len(moving)
     mimic_master = np.full(n, -1, dtype=np.intp)
     mimic_multiplier = np.ones(n)
     mimic_offset = np.zeros(n)
@@ -381,7 +434,6 @@ def build_model(description: RobotDescription) -> RobotModel:
         if joint.mimic is None:
             continue
         master, multiplier, offset = joint.mimic
-        # Resolve chains of mimics to the independent joint at their end.
         seen = {joint.name}
         while True:
             if master not in index_of:
@@ -398,24 +450,19 @@ def build_model(description: RobotDescription) -> RobotModel:
         mimic_master[i] = index_of[master]
         mimic_multiplier[i] = multiplier
         mimic_offset[i] = offset
+    return mimic_master, mimic_multiplier, mimic_offset
 
+
+def _limit_warnings(moving: list[JointSpec], warnings: list[str]) -> None:
+    """A zero effort or velocity limit: every motion would exceed it (a file's placeholder, usually)."""
     for joint in moving:
         for what, value in (("effort", joint.effort), ("velocity", joint.velocity)):
             if value == 0.0:
                 warnings.append(f"joint '{joint.name}': {what} limit is 0 (every motion exceeds it)")
 
-    lower = np.array([-np.inf if j.kind == "continuous" else j.lower for j in moving], float)
-    upper = np.array([np.inf if j.kind == "continuous" else j.upper for j in moving], float)
-    return RobotModel(
-        name=name, base_link=base, source=source,
-        joint_names=tuple(j.name for j in moving), joint_kinds=tuple(j.kind for j in moving),
-        link_names=tuple(j.child for j in moving), parent=parent,
-        joint_rotation=joint_rotation, joint_translation=joint_translation, axis=axis,
-        mass=mass, com=com, inertia=inertia,
-        damping=[j.damping for j in moving], friction=[j.friction for j in moving],
-        armature=[j.armature for j in moving], lower=lower, upper=upper,
-        velocity_limit=[j.velocity for j in moving], effort_limit=[j.effort for j in moving],
-        acceleration_limit=[j.acceleration for j in moving],
-        mimic_master=mimic_master, mimic_multiplier=mimic_multiplier, mimic_offset=mimic_offset,
-        frames=placement, base_mass=base_mass, warnings=tuple(warnings),
-    )
+
+def _position_limits(moving: list[JointSpec]):
+    """Lower and upper position limits; none (±inf) for a type without them (``continuous``)."""
+    lower = np.array([-np.inf if joints.is_unlimited(j.kind) else j.lower for j in moving], float)
+    upper = np.array([np.inf if joints.is_unlimited(j.kind) else j.upper for j in moving], float)
+    return lower, upper
