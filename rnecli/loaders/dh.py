@@ -83,7 +83,8 @@ def read_dh(path) -> RobotDescription:
         where = f"[[joint]] #{index}"
         unknown = sorted(set(row) - _JOINT_KEYS)
         if unknown:
-            raise InputError(source, where, f"unknown field '{unknown[0]}' (expected: {', '.join(sorted(_JOINT_KEYS))})")
+            raise InputError(source, where,
+                             f"unknown field '{unknown[0]}' (expected: {', '.join(sorted(_JOINT_KEYS))})")
         joint_name = row.get("name", f"j{index}")
         if not isinstance(joint_name, str) or not joint_name:
             raise InputError(source, f"{where}, field 'name'", "expected a non-empty string")

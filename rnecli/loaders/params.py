@@ -24,6 +24,7 @@ A top-level ``acceleration = VALUE`` sets every joint's acceleration limit not s
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -69,10 +70,11 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
             raise InputError(source, where, "expected a table")
         bad = sorted(set(table) - set(JOINT_FIELDS))
         if bad:
-            raise InputError(source, f"{where}, field '{bad[0]}'", f"unknown (expected one of {', '.join(JOINT_FIELDS)})")
+            raise InputError(source, f"{where}, field '{bad[0]}'",
+                             f"unknown (expected one of {', '.join(JOINT_FIELDS)})")
         # Limits may be ±inf (no limit); damping, friction and armature must be finite.
-        changes = {key: number(source, where, table, key, finite=key in ("damping", "friction", "armature"))
-                   for key in table}
+        changes: dict[str, Any] = {
+            key: number(source, where, table, key, finite=key in ("damping", "friction", "armature")) for key in table}
         if "acceleration" not in changes and default_acceleration is not None and joint.kind != "fixed" \
                 and not np.isfinite(joint.acceleration):
             changes["acceleration"] = default_acceleration
@@ -91,7 +93,8 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
         where = f"[link.{link.name}]"
         bad = sorted(set(table) - set(LINK_FIELDS))
         if bad:
-            raise InputError(source, f"{where}, field '{bad[0]}'", f"unknown (expected one of {', '.join(LINK_FIELDS)})")
+            raise InputError(source, f"{where}, field '{bad[0]}'",
+                             f"unknown (expected one of {', '.join(LINK_FIELDS)})")
         mass = number(source, where, table, "mass", link.mass)
         if mass < 0:
             raise InputError(source, f"{where}, field 'mass'", f"expected a mass ≥ 0 kg, got {mass}")
@@ -111,16 +114,19 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
             raise InputError(source, where, "expected a table")
         bad = sorted(set(table) - set(PAYLOAD_FIELDS))
         if bad:
-            raise InputError(source, f"{where}, field '{bad[0]}'", f"unknown (expected one of {', '.join(PAYLOAD_FIELDS)})")
-        link = table.get("link")
-        if link not in links:
-            raise InputError(source, f"{where}, field 'link'", f"expected a link of {description.source}, got {link!r}")
+            raise InputError(source, f"{where}, field '{bad[0]}'",
+                             f"unknown (expected one of {', '.join(PAYLOAD_FIELDS)})")
+        link_name = table.get("link")
+        if link_name not in links:
+            raise InputError(source, f"{where}, field 'link'",
+                             f"expected a link of {description.source}, got {link_name!r}")
         mass = number(source, where, table, "mass", required=True)
         if mass <= 0:
             raise InputError(source, f"{where}, field 'mass'", f"expected a mass > 0 kg, got {mass}")
         offset = vector(source, where, table, "offset", 3, [0.0, 0.0, 0.0])
         inertia = vector(source, where, table, "inertia", 6, [0.0] * 6)
-        payload_name = f"payload{k}@{link}"
+        payload_name = f"payload{k}@{link_name}"
         new_links.append(LinkSpec(payload_name, mass=mass, com=offset, inertia=np.array(inertia_matrix(inertia))))
-        new_joints.append(JointSpec(name=f"{payload_name}_fixed", kind="fixed", parent=link, child=payload_name))
+        new_joints.append(JointSpec(name=f"{payload_name}_fixed", kind="fixed", parent=link_name,
+                                    child=payload_name))
     return RobotDescription(description.name, new_links, new_joints, description.source)

@@ -48,7 +48,8 @@ def vector(source, where, table, key, length, default=None) -> list[float]:
     if (not isinstance(value, list) or len(value) != length
             or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
             or any(v != v or v in (float("inf"), float("-inf")) for v in value)):
-        raise InputError(source, f"{where}, field '{key}'", f"expected a list of {length} finite numbers, got {value!r}")
+        raise InputError(source, f"{where}, field '{key}'",
+                         f"expected a list of {length} finite numbers, got {value!r}")
     return [float(v) for v in value]
 
 
