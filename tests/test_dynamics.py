@@ -1,5 +1,8 @@
 """Inverse dynamics against closed forms, Pinocchio (the independent oracle) and physical identities.
 
+Only the tests that compare with Pinocchio take the ``pin`` fixture, and only they are skipped where
+Pinocchio is not installed: the closed forms and physical identities always run.
+
 Tolerances: every computation here is a short chain of float64 products and sums over at most
 ~10 bodies, so our result and any exact reference agree to a few hundred ulps of the largest term
 (~1e-13 relative). We assert 1e-12 where the reference is our own closed form and the issue's
@@ -17,10 +20,16 @@ from oracle import (pin_configuration, pin_velocity_index, pinocchio_model, pino
                     pinocchio_urdf, random_description, random_model, random_rotation, record)
 from rnecli.dynamics import (ExternalWrench, energies, expand_mimic, friction_torque,
                              inverse_dynamics, rnea)
+from rnecli.joints import KINDS
 from rnecli.loaders import load_robot
 from rnecli.model import JointSpec, LinkSpec, RobotDescription, build_model
 
-pin = pytest.importorskip("pinocchio")
+
+@pytest.fixture
+def pin():
+    """Pinocchio, the independent oracle: a test that takes it is skipped where it is not installed."""
+    return pytest.importorskip("pinocchio")
+
 
 ORACLE_TOL = 1e-9  # the issue's bound, relative to 1 + |τ_pin|
 T_ORACLE = 25  # samples per Pinocchio comparison (a Python loop over samples: keep it short)
@@ -134,7 +143,7 @@ def test_puma_gravload_check_values(sample_data):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_random_trees_against_pinocchio(seed):
+def test_random_trees_against_pinocchio(pin, seed):
     """Random trees: random axes, placements and inertias, revolute and prismatic mixed, fixed joints
     merged. τ and the joint reaction wrenches (Pinocchio's data.f: the spatial force the parent
     transmits to the joint's body, local frame, moment about the joint origin) must agree."""
@@ -160,8 +169,36 @@ def test_random_trees_against_pinocchio(seed):
                                atol=1e-14 * (1 + np.abs(off.tau).max()))
 
 
+@pytest.mark.parametrize("kind", list(KINDS.values()), ids=lambda k: k.name)
+def test_every_joint_kind_against_pinocchio(pin, kind):
+    """Trees of one joint kind only (each of its URDF types; fixed joints merged): τ, the joint
+    reaction wrenches and the energies against Pinocchio. A kind added to rnecli.joints is compared
+    here without a new test, and fails until tests/oracle.py maps it to a Pinocchio joint model."""
+    for seed in range(3):
+        rng = np.random.default_rng(600 + seed)
+        model = random_model(rng, n_moving=int(rng.integers(2, 8)), n_fixed=int(rng.integers(0, 3)),
+                             tree=seed != 0, types=kind.urdf_types)
+        assert set(model.kinds) == {kind}
+        gravity = rng.normal(size=3) * 5
+        q, qd, qdd = random_states(rng, T_ORACLE, model.n_joints)
+        pm, v_index = pinocchio_model(model)
+        tau_pin, wrench_pin = pinocchio_rnea(pm, v_index, q, qd, qdd, gravity=gravity)
+        tau, force, moment = rnea(model, q, qd, qdd, gravity=gravity)
+        assert_close(tau, tau_pin, ORACLE_TOL, f"tau: {kind.name} trees")
+        assert_close(force, wrench_pin[..., :3], ORACLE_TOL, f"wrench: {kind.name} trees (force)")
+        assert_close(moment, wrench_pin[..., 3:], ORACLE_TOL, f"wrench: {kind.name} trees (moment)")
+        kinetic, potential = energies(model, q, qd, gravity=gravity)
+        data = pm.createData()
+        pm.gravity.linear = np.asarray(gravity, float)
+        for t in range(3):
+            qp, vp = np.empty(model.n_joints), np.empty(model.n_joints)
+            qp[v_index], vp[v_index] = q[t], qd[t]
+            assert kinetic[t] == pytest.approx(pin.computeKineticEnergy(pm, data, qp, vp), rel=1e-12, abs=1e-12)
+            assert potential[t] == pytest.approx(pin.computePotentialEnergy(pm, data, qp), rel=1e-12, abs=1e-12)
+
+
 @pytest.mark.parametrize("seed", range(3))
-def test_random_mimic_against_pinocchio_virtual_work(seed):
+def test_random_mimic_against_pinocchio_virtual_work(pin, seed):
     """A mimic joint q_m = k·q_master + offset: τ_master = τ_master(indep.) + k·τ_m (virtual work),
     checked against Pinocchio with the mimic joint made independent."""
     rng = np.random.default_rng(200 + seed)
@@ -188,7 +225,7 @@ def test_random_mimic_against_pinocchio_virtual_work(seed):
                                atol=1e-13 * (1 + np.abs(result.tau).max()))
 
 
-def test_armature_against_pinocchio():
+def test_armature_against_pinocchio(pin):
     """Armature (reflected rotor inertia) adds armature·q̈; Pinocchio 4's rnea adds model.armature·a."""
     rng = np.random.default_rng(7)
     model = random_model(rng, n_moving=6, n_fixed=2)
@@ -203,7 +240,7 @@ def test_armature_against_pinocchio():
     assert_close(tau, tau_pin, ORACLE_TOL, "tau: armature")
 
 
-def test_external_wrenches_on_random_links_against_pinocchio():
+def test_external_wrenches_on_random_links_against_pinocchio(pin):
     """Loads on moving and on fixed-merged links: Pinocchio's fext is the force the environment
     applies ON the joint's body (local frame), i.e. minus ours moved to the body frame."""
     rng = np.random.default_rng(11)
@@ -239,7 +276,7 @@ def test_external_wrenches_on_random_links_against_pinocchio():
 
 
 @pytest.mark.parametrize("path", sample_robots(".urdf", ".toml"), ids=lambda p: p.name)
-def test_sample_robot_against_pinocchio_joint_by_joint(path):
+def test_sample_robot_against_pinocchio_joint_by_joint(pin, path):
     """Every sample robot, our model rebuilt joint by joint in Pinocchio."""
     model = load_robot(path)
     rng = np.random.default_rng(len(model.joint_names))
@@ -261,6 +298,8 @@ def test_sample_robot_against_pinocchio_joint_by_joint(path):
 
 def _pin_urdf_rnea(pm, names, q, qd, qdd, fext=None):
     """Pinocchio's rnea sample by sample on a URDF model, joints mapped by name."""
+    import pinocchio as pin
+
     data = pm.createData()
     index = pin_velocity_index(pm, names)
     tau = np.empty_like(qd)
@@ -279,7 +318,7 @@ def _pin_urdf_rnea(pm, names, q, qd, qdd, fext=None):
 
 
 @pytest.mark.parametrize("path", sample_robots(".urdf"), ids=lambda p: p.name)
-def test_sample_urdf_against_pinocchio_urdf_parser(path):
+def test_sample_urdf_against_pinocchio_urdf_parser(pin, path):
     """pin.buildModelFromUrdf reads the URDF independently of yourdfpy and merges fixed joints its
     own way: joint order may differ, so joints are mapped by name. A load on the deepest fixed
     link (the tool frame) checks our fixed-frame bookkeeping too."""
@@ -299,7 +338,7 @@ def test_sample_urdf_against_pinocchio_urdf_parser(path):
     fext = []
     for t in range(T):
         forces = pin.StdVec_Force()
-        for j in range(pm.njoints):
+        for _ in range(pm.njoints):
             forces.append(pin.Force.Zero())
         forces[frame.parentJoint] = frame.placement.act(pin.Force(-force[t], -moment[t]))
         fext.append(forces)
@@ -320,7 +359,7 @@ def build_independent(model):
 
 @pytest.mark.parametrize("path", [p for p in sample_robots(".urdf") if "mimic" in p.read_text()],
                          ids=lambda p: p.name)
-def test_sample_mimic_against_pinocchio_mimic(path):
+def test_sample_mimic_against_pinocchio_mimic(pin, path):
     """Pinocchio 4's own mimic support (buildModelFromUrdf(..., mimic=True)): the outputs list the
     independent joints only, τ_master includes k·τ_mimic."""
     model = load_robot(path)
@@ -381,7 +420,7 @@ def test_power_balance(mimic):
     assert np.max(np.abs(dE - power)) <= 1e-8 * (1 + np.abs(power).max())
 
 
-def test_energies_against_pinocchio():
+def test_energies_against_pinocchio(pin):
     """The energies used by the power balance are themselves right (Pinocchio's kinetic and
     potential energy; Pinocchio's potential is also −Σ m gᵀ c, so no constant offset)."""
     rng = np.random.default_rng(4)
@@ -398,17 +437,22 @@ def test_energies_against_pinocchio():
         assert potential[t] == pytest.approx(pin.computePotentialEnergy(pm, data, qp), rel=1e-12, abs=1e-12)
 
 
-def test_static_torque_is_gravity_torque():
-    """Zero velocity and acceleration: τ = g(q) = ∂P/∂q (the potential energy's gradient, by the
-    5-point stencil, h = 1e-4: error ~1e-13), Pinocchio's generalised gravity, and Coulomb
-    friction contributes nothing since sign(0) = 0."""
+def _static_torque():
+    """A random tree at rest at random positions, friction on: (model, gravity, q, τ)."""
     rng = np.random.default_rng(8)
     model = random_model(rng, n_moving=6, n_fixed=2)
     gravity = (0.0, 2.0, -9.81)
-    T = 12
-    q = rng.normal(size=(T, model.n_joints))
+    q = rng.normal(size=(12, model.n_joints))
     zero = np.zeros_like(q)
-    tau = inverse_dynamics(model, q, zero, zero, gravity=gravity).tau  # friction on
+    return model, gravity, q, inverse_dynamics(model, q, zero, zero, gravity=gravity).tau
+
+
+def test_static_torque_is_gravity_torque():
+    """Zero velocity and acceleration: τ = g(q) = ∂P/∂q (the potential energy's gradient, by the
+    5-point stencil, h = 1e-4: error ~1e-13), and Coulomb friction contributes nothing since
+    sign(0) = 0."""
+    model, gravity, q, tau = _static_torque()
+    zero = np.zeros_like(q)
     h = 1e-4
     grad = np.empty_like(q)
     for j in range(model.n_joints):
@@ -417,10 +461,15 @@ def test_static_torque_is_gravity_torque():
         P = {k: energies(model, q + k * step, zero, gravity=gravity)[1] for k in (-2, -1, 1, 2)}
         grad[:, j] = (P[-2] - 8 * P[-1] + 8 * P[1] - P[2]) / (12 * h)
     np.testing.assert_allclose(tau, grad, rtol=0, atol=1e-9 * (1 + np.abs(tau).max()))
+
+
+def test_static_torque_is_pinocchio_generalised_gravity(pin):
+    """The same static τ is Pinocchio's generalised gravity."""
+    model, gravity, q, tau = _static_torque()
     pm, v_index = pinocchio_model(model)
     pm.gravity.linear = np.array(gravity)
     data = pm.createData()
-    for t in range(T):
+    for t in range(q.shape[0]):
         qp = np.empty(model.n_joints)
         qp[v_index] = q[t]
         assert_close(tau[t], pin.computeGeneralizedGravity(pm, data, qp)[v_index], ORACLE_TOL, "tau: gravity")

@@ -13,6 +13,7 @@ from conftest import assert_one_line_input_error, sample_robots
 from oracle import pin_configuration, pin_velocity_index, pinocchio_urdf, record
 from rnecli.dynamics import body_poses, expand_mimic, inverse_dynamics
 from rnecli.errors import InputError, UnsupportedModelError
+from rnecli.joints import MOVING_TYPES, of_type
 from rnecli.loaders import load_robot
 from rnecli.model import JointSpec, LinkSpec, RobotDescription, build_model
 
@@ -174,6 +175,22 @@ def test_floating_and_planar_joints_not_supported_yet(tmp_path, kind):
     assert "\n" not in message
 
 
+@pytest.mark.parametrize("urdf_type", MOVING_TYPES)
+def test_every_registered_joint_type_loads_from_urdf(tmp_path, urdf_type):
+    """Each URDF type of the joint-kind registry (rnecli.joints) is accepted with no loader edit,
+    means its kind, and has the kind's units and position limits (continuous: none)."""
+    path = write(tmp_path, "k.urdf", urdf_with_joint(
+        f'<joint name="j" type="{urdf_type}"><parent link="base"/><child link="b"/><axis xyz="0 1 0"/>'
+        '<limit lower="-1" upper="2" effort="5" velocity="3"/></joint>'))
+    model = load_robot(path)
+    kind = of_type(urdf_type)
+    assert model.joint_kinds == (urdf_type,) and model.kinds == (kind,)
+    assert model.is_prismatic[0] == kind.linear
+    unlimited = urdf_type in kind.unlimited_types
+    assert (model.lower[0], model.upper[0]) == ((-np.inf, np.inf) if unlimited else (-1.0, 2.0))
+    assert (model.effort_limit[0], model.velocity_limit[0]) == (5.0, 3.0)
+
+
 REVOLUTE = '<joint name="j" type="revolute"><parent link="base"/><child link="b"/>{}</joint>'
 BAD_URDFS = {
     "not xml": ("<robot><link name='a'>", "malformed XML"),
@@ -190,12 +207,14 @@ BAD_URDFS = {
                     "joint 'j' <dynamics damping>: expected a finite number"),
     "bad mimic": (urdf_with_joint(REVOLUTE.format('<mimic joint="k" multiplier="two"/>')),
                   "joint 'j' <mimic multiplier>"),
-    "mimic unknown": (urdf_with_joint(REVOLUTE.format('<mimic joint="k"/>')), "mimics 'k', which is not a moving joint"),
+    "mimic unknown": (urdf_with_joint(REVOLUTE.format('<mimic joint="k"/>')),
+                      "mimics 'k', which is not a moving joint"),
     "no type": (urdf_with_joint('<joint name="j"><parent link="base"/><child link="b"/></joint>'),
                 "joint 'j': missing attribute 'type'"),
-    "no child": (urdf_with_joint('<joint name="j" type="fixed"><parent link="base"/></joint>'), "joint 'j': expected a <child"),
+    "no child": (urdf_with_joint('<joint name="j" type="fixed"><parent link="base"/></joint>'),
+                 "joint 'j': expected a <child"),
     "unknown type": (urdf_with_joint('<joint name="j" type="hinge"><parent link="base"/><child link="b"/></joint>'),
-                     "joint 'j'"),
+                     "joint 'j': unknown joint type 'hinge' (expected revolute, continuous, prismatic or fixed)"),
     "undefined link": (urdf_with_joint('<joint name="j" type="fixed"><parent link="base"/><child link="c"/></joint>'),
                        "joint 'j': child link 'c' is not defined"),
     "bad mass": ('<robot name="r"><link name="a"><inertial><mass value="heavy"/></inertial></link></robot>',
@@ -306,7 +325,7 @@ def toml_value(v):
 
 
 def dh_toml(rows, convention):
-    lines = [f'name = "dh_test"', f'convention = "{convention}"']
+    lines = ['name = "dh_test"', f'convention = "{convention}"']
     for row in rows:
         lines.append("[[joint]]")
         lines += [f"{k} = {toml_value(v)}" for k, v in row.items()]
@@ -454,7 +473,8 @@ BAD_TOMLS = {
     "short com": ('[[joint]]\nname = "j1"\ncom = [0.0, 1.0]\n', "joint 'j1', field 'com': expected a list of 3"),
     "nan inertia": ('[[joint]]\nname = "j1"\ninertia = [1.0, 0.0, 0.0, 1.0, 0.0, nan]\n', "field 'inertia'"),
     "theta on revolute": ('[[joint]]\nname = "j1"\ntheta = 0.1\n', "field 'theta': a revolute joint's θ is q + offset"),
-    "twice": ('[[joint]]\nname = "j1"\n[[joint]]\nname = "j1"\n', "[[joint]] #2, field 'name': joint 'j1' is already the name of [[joint]] #1"),
+    "twice": ('[[joint]]\nname = "j1"\n[[joint]]\nname = "j1"\n',
+              "[[joint]] #2, field 'name': joint 'j1' is already the name of [[joint]] #1"),
 }
 
 
