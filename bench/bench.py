@@ -5,7 +5,8 @@
     python bench/bench.py --quick         # smaller sizes, no 10-million-sample run
     python bench/bench.py --out bench/results.md
 
-Measures, for the sample 7-DOF arm and a 32-DOF humanoid-like random tree:
+Measures, for the sample 7-DOF arm and a 32-DOF humanoid-like random tree (``bench/random_tree.py``,
+written as a URDF: rnecli and Pinocchio each read it with their own parser):
 
 1. the dynamics core alone (``inverse_dynamics``, no friction), samples/s at T = 1e3, 1e5, 1e6,
    one thread and two;
@@ -37,9 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
+from random_tree import random_tree_urdf
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))  # oracle.py: the random tree, and our model built in Pinocchio
 
 ARM = ROOT / "sample_data" / "arm7.urdf"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -121,13 +123,11 @@ def run_process(args, *, repeats=1):
     return best, peak
 
 
-def humanoid_tree():
-    """A 32-DOF humanoid-like tree (random axes, placements, inertias; a few prismatic joints)."""
-    from oracle import random_description
-    from rnecli.model import build_model
-
-    return build_model(random_description(np.random.default_rng(2026), n_moving=32, n_fixed=4,
-                                          prismatic_fraction=0.1, tree=True))
+def humanoid_tree(folder: Path) -> Path:
+    """A 32-DOF humanoid-like tree (random axes, placements, inertias; a few prismatic joints), as a URDF."""
+    path = folder / "tree32.urdf"
+    path.write_text(random_tree_urdf(32, seed=2026, prismatic_fraction=0.1))
+    return path
 
 
 class Table:
@@ -144,7 +144,7 @@ class Table:
         lines = [f"**{self.title}**", "", "| " + " | ".join(self.columns) + " |",
                  "|" + "|".join("---" for _ in self.columns) + "|"]
         lines += ["| " + " | ".join(r) + " |" for r in self.rows]
-        return "\n".join(lines + ([f"", self.note] if self.note else []))
+        return "\n".join(lines + (["", self.note] if self.note else []))
 
 
 def rate(x: float) -> str:
@@ -167,26 +167,21 @@ def core_section(sizes, repeats):
                    "pin.rneaInParallel(1)", "pin 2-thread gain", "× loop", "× rneaInParallel",
                    "max rel. diff vs pin"])
     arm = load_robot(ARM)
-    tree = humanoid_tree()
+    scratch = tempfile.TemporaryDirectory()
+    tree_path = humanoid_tree(Path(scratch.name))
+    tree = load_robot(tree_path)
     compile_times = {}
-    from rnecli import _rnea_pool
-    from rnecli.dynamics import start_workers
+    from rnecli.dynamics import pool, start_workers
 
-    _rnea_pool.shutdown()
+    pool.shutdown()
     started = time.perf_counter()  # threads=2: this process and one worker, started once per process
     start_workers(2)
     pool_start = time.perf_counter() - started
-    for name, model in ((f"arm7 ({arm.dof} DOF)", arm), (f"tree ({tree.dof} DOF)", tree)):
+    for name, model, path in ((f"arm7 ({arm.dof} DOF)", arm, ARM), (f"tree ({tree.dof} DOF)", tree, tree_path)):
         pm = order = None
-        if pin is not None:
-            if model is arm:  # what a hand-written script would do: Pinocchio's own URDF parser
-                pm = pin.buildModelFromUrdf(str(ARM))
-                order = [model.independent_names.index(pm.names[j]) for j in range(1, pm.njoints)]
-            else:
-                from oracle import pinocchio_model
-
-                pm, v_index = pinocchio_model(model)
-                order = list(np.argsort(v_index))  # Pinocchio's index → ours
+        if pin is not None:  # what a hand-written script would do: Pinocchio's own URDF parser
+            pm = pin.buildModelFromUrdf(str(path))
+            order = [model.independent_names.index(pm.names[j]) for j in range(1, pm.njoints)]
         rng = np.random.default_rng(0)
         started = time.perf_counter()  # the first call traces and compiles the model's kernel
         inverse_dynamics(model, *(rng.uniform(-1, 1, (4, model.dof)) for _ in range(3)), friction=False)
@@ -195,17 +190,18 @@ def core_section(sizes, repeats):
             rng = np.random.default_rng(T)
             q, qd, qdd = (rng.uniform(-2.5, 2.5, (T, model.dof)) for _ in range(3))
             reps = repeats if T <= 100_000 else max(2, repeats - 1)
-            jobs = {"one": lambda: inverse_dynamics(model, q, qd, qdd, friction=False),
-                    "two": lambda: inverse_dynamics(model, q, qd, qdd, friction=False, threads=2)}
+            args = (model, q, qd, qdd)
+            jobs = {"one": lambda args=args: inverse_dynamics(*args, friction=False),
+                    "two": lambda args=args: inverse_dynamics(*args, friction=False, threads=2)}
             if pm is not None:
                 qp, vp, ap = (np.ascontiguousarray(x[:, order]) for x in (q, qd, qdd))
-                pool = pin.ModelPool(pm, 1)
+                pin_pool = pin.ModelPool(pm, 1)
                 tau_pin = np.zeros((pm.nv, T), order="F")
-                Q, V, A = qp.T, vp.T, ap.T  # (nq, T), column-major views: no copy
-                jobs["par"] = lambda: pin.rneaInParallel(1, pool, Q, V, A, tau_pin)
-                pool2 = pin.ModelPool(pm, 2)
+                QVA = (qp.T, vp.T, ap.T)  # (nq, T), column-major views: no copy
+                jobs["par"] = lambda p=pin_pool, x=QVA, out=tau_pin: pin.rneaInParallel(1, p, *x, out)
+                pin_pool2 = pin.ModelPool(pm, 2)
                 tau_pin2 = np.zeros((pm.nv, T), order="F")
-                jobs["par2"] = lambda: pin.rneaInParallel(2, pool2, Q, V, A, tau_pin2)
+                jobs["par2"] = lambda p=pin_pool2, x=QVA, out=tau_pin2: pin.rneaInParallel(2, p, *x, out)
             best = {key: float("inf") for key in jobs}
             for _ in range(reps):  # interleaved, so that a change of load hits every job alike
                 for key, job in jobs.items():
@@ -216,7 +212,7 @@ def core_section(sizes, repeats):
                 data = pm.createData()
                 n_loop = min(T, 100_000)
 
-                def loop():
+                def loop(pm=pm, data=data, qp=qp, vp=vp, ap=ap, n_loop=n_loop):
                     for k in range(n_loop):
                         pin.rnea(pm, data, qp[k], vp[k], ap[k])
                 t_loop = best_time(loop, 1 if T > 1000 else 3) / n_loop * T
@@ -232,6 +228,7 @@ def core_section(sizes, repeats):
         f"{name} {seconds * 1000:.0f} ms" for name, seconds in compile_times.items()) + (
         f". threads=2 splits each call between this process and a worker process (shared memory); "
         f"starting the worker, once per process: {pool_start * 1000:.0f} ms.")
+    scratch.cleanup()
     return table
 
 

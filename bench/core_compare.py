@@ -4,10 +4,11 @@
     python bench/core_compare.py --baseline /path/to/other/checkout [--rounds 7] [--samples 1000000]
 
 Times ``rnecli.dynamics.inverse_dynamics`` (no friction, one thread) on the sample 7-DOF arm, the
-two-armed torso and a seeded 32-DOF random tree (written as a URDF, so both checkouts build the same
-model through their own loaders). Each measurement runs in a fresh process with that checkout first
-on ``sys.path``; the two checkouts alternate (A B A B …) so a drift of the shared machine's speed hits
-both alike. Prints the median seconds of each and the median of the per-pair ratios this/baseline.
+two-armed torso and a seeded 32-DOF random tree (``random_tree.py``, written as a URDF, so both
+checkouts build the same model through their own loaders). Each measurement runs in a fresh process
+with that checkout first on ``sys.path``; the two checkouts alternate (A B A B …) so a drift of the
+shared machine's speed hits both alike. Prints the median seconds of each and the median of the
+per-pair ratios this/baseline.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-import numpy as np
+from random_tree import random_tree_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,30 +43,6 @@ _TIMER = textwrap.dedent("""
         best = min(best, time.perf_counter() - start)
     print(best)
 """)
-
-
-def random_tree_urdf(n: int, seed: int = 3) -> str:
-    """A humanoid-like tree of ``n`` revolute joints: random parents among the earlier bodies, random
-    axes (coordinate axes and oblique ones), placements, masses, centres of mass and inertias."""
-    rng = np.random.default_rng(seed)
-    links = ['<link name="base"/>']
-    joints = []
-    for i in range(n):
-        parent = "base" if i == 0 else f"l{int(rng.integers(max(0, i - 4), i))}"
-        axis = np.eye(3)[rng.integers(3)] if rng.random() < 0.7 else rng.normal(size=3)
-        axis = axis / np.linalg.norm(axis)
-        xyz, rpy, com = rng.uniform(-0.3, 0.3, 3), rng.uniform(-np.pi, np.pi, 3), rng.uniform(-0.1, 0.1, 3)
-        d = rng.uniform(0.01, 0.1, 3)
-        links.append(
-            f'<link name="l{i}"><inertial><origin xyz="{com[0]} {com[1]} {com[2]}"/>'
-            f'<mass value="{rng.uniform(0.5, 5)}"/><inertia ixx="{d[1] + d[2]}" iyy="{d[0] + d[2]}" '
-            f'izz="{d[0] + d[1]}" ixy="0" ixz="0" iyz="0"/></inertial></link>')
-        joints.append(
-            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
-            f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
-            f'<axis xyz="{axis[0]} {axis[1]} {axis[2]}"/><limit lower="-3" upper="3" effort="100" velocity="5"/>'
-            '</joint>')
-    return '<robot name="tree">' + "".join(links + joints) + "</robot>"
 
 
 def measure(root: Path, robot: Path, samples: int) -> float:
