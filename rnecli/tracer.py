@@ -31,12 +31,12 @@ import numpy as np
 
 class _Sym:
     """A traced (N,) row: an intermediate (``name`` None, given a buffer at compile time) or an input
-    or output row of the block (``name`` set)."""
+    or output row of the block (``name`` set). It does not refer to its program (the program's code
+    refers to it): a finished trace is freed at once, not left to the cyclic garbage collector."""
 
-    __slots__ = ("id", "name", "program")
+    __slots__ = ("id", "name")
 
-    def __init__(self, program: "Program", id_: int, name: str | None = None):
-        self.program = program
+    def __init__(self, id_: int, name: str | None = None):
         self.id = id_
         self.name = name
 
@@ -50,12 +50,9 @@ class _Neg:
         self.x = x
 
 
-# A raw value is None (identically zero), a float (the same for every sample), a _Sym or a _Neg.
-
-
-def _emit(ufunc: str, *args) -> _Sym:
-    program = next(a.program for a in args if isinstance(a, _Sym))
-    return program.emit(ufunc, *args)
+# A raw value is None (identically zero), a float (the same for every sample), a _Sym or a _Neg. The
+# folding functions take the program that records what cannot be folded (None while nothing is traced:
+# then every value is a constant or zero and nothing is ever recorded).
 
 
 def _negated(a):
@@ -64,7 +61,7 @@ def _negated(a):
     return a.x if isinstance(a, _Neg) else _Neg(a)
 
 
-def _plus(a, b):
+def _plus(program, a, b):
     if a is None:
         return b
     if b is None:
@@ -72,15 +69,15 @@ def _plus(a, b):
     if isinstance(a, float) and isinstance(b, float):
         return a + b
     if isinstance(a, _Neg) and isinstance(b, _Neg):
-        return _Neg(_emit("add", a.x, b.x))
+        return _Neg(program.emit("add", a.x, b.x))
     if isinstance(a, _Neg):
-        return _emit("subtract", b, a.x)
+        return program.emit("subtract", b, a.x)
     if isinstance(b, _Neg):
-        return _emit("subtract", a, b.x)
-    return _emit("add", a, b)
+        return program.emit("subtract", a, b.x)
+    return program.emit("add", a, b)
 
 
-def _times(a, b):
+def _times(program, a, b):
     if a is None or b is None:
         return None
     if isinstance(a, float) and isinstance(b, float):
@@ -99,11 +96,11 @@ def _times(a, b):
             return a
         if b == -1.0:
             return _Neg(a)
-    out = _emit("multiply", a, b)
+    out = program.emit("multiply", a, b)
     return _Neg(out) if sign else out
 
 
-def _dot(row, xs):
+def _dot(program, row, xs):
     """Σ row[k]·xs[k] on raw values: zero coefficients and zero values skipped, constant values summed
     into one constant added last, ±1 coefficients without a multiplication."""
     constant = 0.0
@@ -118,8 +115,8 @@ def _dot(row, xs):
             terms.append((c, x))
     out = None
     for c, x in terms:
-        out = _plus(out, _times(x, c))
-    return _plus(out, constant if constant != 0.0 else None)
+        out = _plus(program, out, _times(program, x, c))
+    return _plus(program, out, constant if constant != 0.0 else None)
 
 
 def _raw(x):
@@ -128,42 +125,57 @@ def _raw(x):
     return None if x is None else float(x)
 
 
+def _program(*values):
+    """The program of the first traced value among ``values`` (None if they are all constants)."""
+    for x in values:
+        if isinstance(x, Scalar) and x.program is not None:
+            return x.program
+    return None
+
+
 class Scalar:
     """One traced row of a block: zero, a constant, an array of the block, or the negation of one.
     Arithmetic with other scalars and with Python numbers folds or records (see the module docstring)."""
 
-    __slots__ = ("raw",)
+    __slots__ = ("raw", "program")
     __array_ufunc__ = None  # numpy defers to our operators
 
-    def __init__(self, raw=None):
+    def __init__(self, raw=None, program: "Program | None" = None):
         self.raw = raw
+        self.program = program
 
     @property
     def is_zero(self) -> bool:
         return self.raw is None
 
     def __add__(self, other):
-        return Scalar(_plus(self.raw, _raw(other)))
+        program = _program(self, other)
+        return Scalar(_plus(program, self.raw, _raw(other)), program)
 
     def __radd__(self, other):
-        return Scalar(_plus(_raw(other), self.raw))
+        program = _program(self, other)
+        return Scalar(_plus(program, _raw(other), self.raw), program)
 
     def __sub__(self, other):
-        return Scalar(_plus(self.raw, _negated(_raw(other))))
+        program = _program(self, other)
+        return Scalar(_plus(program, self.raw, _negated(_raw(other))), program)
 
     def __rsub__(self, other):
-        return Scalar(_plus(_raw(other), _negated(self.raw)))
+        program = _program(self, other)
+        return Scalar(_plus(program, _raw(other), _negated(self.raw)), program)
 
     def __neg__(self):
-        return Scalar(_negated(self.raw))
+        return Scalar(_negated(self.raw), self.program)
 
     def __mul__(self, other):
         if isinstance(other, Vec):
             return other.__rmul__(self)
-        return Scalar(_times(self.raw, _raw(other)))
+        program = _program(self, other)
+        return Scalar(_times(program, self.raw, _raw(other)), program)
 
     def __rmul__(self, other):
-        return Scalar(_times(_raw(other), self.raw))
+        program = _program(self, other)
+        return Scalar(_times(program, _raw(other), self.raw), program)
 
 
 ZERO = Scalar(None)
@@ -214,10 +226,11 @@ class Vec:
 
     def __rmatmul__(self, matrix):
         xs = [a.raw for a in self.items]
+        program = _program(*self.items)
         matrix = np.asarray(matrix)
         if matrix.ndim == 1:
-            return Scalar(_dot(matrix, xs))
-        return Vec(*(Scalar(_dot(row, xs)) for row in matrix))
+            return Scalar(_dot(program, matrix, xs), program)
+        return Vec(*(Scalar(_dot(program, row, xs), program) for row in matrix))
 
 
 def cross(a: Vec, b: Vec) -> Vec:
@@ -231,9 +244,11 @@ def sincos(q: Scalar) -> tuple[Scalar, Scalar]:
     """sin q, cos q from one tan(q/2): s = 2t/(1+t²), c = (1−t²)/(1+t²) = 2/(1+t²) − 1. numpy's tan costs a
     fraction of its sin and cos; tan(q/2) of a double is finite, so no angle needs special care.
     Agrees with np.sin/np.cos to ~2e-16 absolute. Recorded as written (no folding): ``q`` is an input."""
-    t = _emit("tan", _emit("multiply", q.raw, 0.5))
-    inv2 = _emit("divide", 2.0, _emit("add", _emit("multiply", t, t), 1.0))  # 2/(1+t²)
-    return Scalar(_emit("multiply", t, inv2)), Scalar(_emit("subtract", inv2, 1.0))
+    program = q.program
+    assert program is not None, "sincos of a constant"
+    t = program.emit("tan", program.emit("multiply", q.raw, 0.5))
+    inv2 = program.emit("divide", 2.0, program.emit("add", program.emit("multiply", t, t), 1.0))  # 2/(1+t²)
+    return Scalar(program.emit("multiply", t, inv2), program), Scalar(program.emit("subtract", inv2, 1.0), program)
 
 
 class Program:
@@ -246,7 +261,7 @@ class Program:
 
     def _new(self, name=None) -> _Sym:
         self.count += 1
-        return _Sym(self, self.count, name)
+        return _Sym(self.count, name)
 
     def emit(self, ufunc: str, *args) -> _Sym:
         out = self._new()
@@ -258,7 +273,7 @@ class Program:
         ``g_0`` is g[0]."""
         if name not in self.inputs:
             self.inputs[name] = self._new(name)
-        return Scalar(self.inputs[name])
+        return Scalar(self.inputs[name], self)
 
     def inputs_of(self, names: Iterable[str]) -> Vec:
         return Vec(*(self.input(name) for name in names))
