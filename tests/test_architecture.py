@@ -150,7 +150,7 @@ def test_no_private_name_crosses_modules():
 
 
 _CITED = re.compile(r"\(3\.(\d+)\)")
-_RANGE = re.compile(r"\b3\.(\d+)\s*[–-]\s*(?:3\.)?(\d+)\b")
+_RANGE = re.compile(r"\b3\.(\d+)\)?\s*–\s*\(?3\.(\d+)\b")  # "3.13–3.26", "(3.13)–(3.26)"
 
 
 def _method_text() -> str:
