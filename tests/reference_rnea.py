@@ -3,7 +3,8 @@
 
 One forward and one backward loop over the tree, in body coordinates, with (T, n, 3, 3) rotations
 and einsum: slow (~35 k samples/s for 7 joints) but right line by line against equations 3.13–3.26
-of ``docs/method.md``. It shares nothing with the kernel but each joint's motion, which it takes from
+of ``docs/method.md``. It shares nothing with the kernel but each joint's motion (and the plain-numpy
+kinematics of ``rnecli.dynamics.kinematics`` built on it), which it takes from
 the joint's kind in ``rnecli/joints.py`` as Featherstone's ``jcalc`` would: the numeric placement
 (rotation and translation as a function of q) and the motion subspace S = (s_ω, s_v), constant in
 the body frame for the kinds there. With vJ = S q̇ the generic step is ω_i = ω_{i−1} + s_ω q̇ (3.13),
@@ -16,44 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from rnecli.dynamics import DEFAULT_GRAVITY
+from rnecli.dynamics import DEFAULT_GRAVITY, joint_transforms
+from rnecli.dynamics.kinematics import cross_rows, mat_t_vec, mat_vec
 from rnecli.model import RobotModel
-
-
-def _cross(a, b):
-    """Row-wise cross product of (..., 3) arrays (component-wise: faster than np.cross on small rows)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _mat_vec(R, v):
-    """R @ v for (..., 3, 3) R and (..., 3) v."""
-    return np.einsum("...ij,...j->...i", R, v)
-
-
-def _mat_t_vec(R, v):
-    """Rᵀ @ v for (..., 3, 3) R and (..., 3) v."""
-    return np.einsum("...ji,...j->...i", R, v)
-
-
-def reference_joint_transforms(model: RobotModel, q_full: np.ndarray):
-    """Pose of every body in its parent body, for all samples, from each joint kind's placement.
-
-    ``q_full`` (T, n) are all moving joints' positions (rad or m), mimic joints included.
-    Returns ``rotation`` (T, n, 3, 3), the body's axes in parent coordinates, and ``translation``
-    (T, n, 3) m, the body origin in parent coordinates.
-    """
-    q_full = np.asarray(q_full, float)
-    T, n = q_full.shape
-    rotation = np.empty((T, n, 3, 3))
-    translation = np.empty((T, n, 3))
-    for i, kind in enumerate(model.kinds):
-        rotation[:, i], translation[:, i] = kind.placement(model.joint_rotation[i], model.joint_translation[i],
-                                                           model.axis[i], q_full[:, i])
-    return rotation, translation
 
 
 def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVITY,
@@ -70,7 +36,7 @@ def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFA
     qd_full = np.asarray(qd_full, float)
     qdd_full = np.asarray(qdd_full, float)
     T, n = q_full.shape
-    rotation, translation = reference_joint_transforms(model, q_full)
+    rotation, translation = joint_transforms(model, q_full)
     S = [kind.motion_subspace(model.axis[i]) for i, kind in enumerate(model.kinds)]
     assert all(s.shape == (6, 1) for s in S), "the reference handles 1-DOF joints"
     s_w = [s[:3, 0] for s in S]  # angular part of the motion subspace, body coordinates
@@ -89,24 +55,24 @@ def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFA
         R = rotation[:, i]
         qd = qd_full[:, i, None]
         qdd = qdd_full[:, i, None]
-        w_parent = zeros if parent < 0 else _mat_t_vec(R, w[:, parent])
-        dw_parent = zeros if parent < 0 else _mat_t_vec(R, dw[:, parent])
-        dv_parent = _mat_t_vec(R, base_acc if parent < 0 else dv[:, parent])
-        p = _mat_t_vec(R, translation[:, i])  # the text's p*, parent origin → body origin, body coordinates
+        w_parent = zeros if parent < 0 else mat_t_vec(R, w[:, parent])
+        dw_parent = zeros if parent < 0 else mat_t_vec(R, dw[:, parent])
+        dv_parent = mat_t_vec(R, base_acc if parent < 0 else dv[:, parent])
+        p = mat_t_vec(R, translation[:, i])  # the text's p*, parent origin → body origin, body coordinates
         w[:, i] = w_parent + s_w[i] * qd  # (3.13)
-        dw[:, i] = dw_parent + s_w[i] * qdd + _cross(w_parent, s_w[i] * qd)  # (3.14)
+        dw[:, i] = dw_parent + s_w[i] * qdd + cross_rows(w_parent, s_w[i] * qd)  # (3.14)
         # (3.18): v̇_i = v̇_{i−1} + ẇ_{i−1} × p* + w_{i−1} × (w_{i−1} × p*) + s_v q̈ + 2 w_{i−1} × s_v q̇
-        dv[:, i] = (dv_parent + _cross(dw_parent, p) + _cross(w_parent, _cross(w_parent, p))
-                    + s_v[i] * qdd + 2.0 * _cross(w_parent, s_v[i] * qd))
+        dv[:, i] = (dv_parent + cross_rows(dw_parent, p) + cross_rows(w_parent, cross_rows(w_parent, p))
+                    + s_v[i] * qdd + 2.0 * cross_rows(w_parent, s_v[i] * qd))
         c = model.com[i]
         inertia = model.inertia[i]
         wi, dwi = w[:, i], dw[:, i]
         # Centre-of-mass acceleration: ā_i = ẇ_i × s̄_i + w_i × (w_i × s̄_i) + v̇_i  (s̄ measured from our origin)
-        acc_com = _cross(dwi, c) + _cross(wi, _cross(wi, c)) + dv[:, i]
+        acc_com = cross_rows(dwi, c) + cross_rows(wi, cross_rows(wi, c)) + dv[:, i]
         F = model.mass[i] * acc_com  # (3.18): F_i = m_i ā_i
-        N = dwi @ inertia.T + _cross(wi, wi @ inertia.T)  # (3.19): N_i = I_i ẇ_i + w_i × (I_i w_i)
+        N = dwi @ inertia.T + cross_rows(wi, wi @ inertia.T)  # (3.19): N_i = I_i ẇ_i + w_i × (I_i w_i)
         f[:, i] = F
-        m_[:, i] = N + _cross(c, F)  # the (p* + s̄) × F_i + N_i of (3.25)
+        m_[:, i] = N + cross_rows(c, F)  # the (p* + s̄) × F_i + N_i of (3.25)
         if body_force is not None:
             f[:, i] += body_force[:, i]  # (3.24) with the link's load f_{n+1}
             m_[:, i] += body_moment[:, i]  # (3.25) with n_{n+1}
@@ -118,8 +84,8 @@ def reference_rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFA
         parent = model.parent[i]
         if parent >= 0:
             R = rotation[:, i]
-            f_in_parent = _mat_vec(R, f[:, i])
+            f_in_parent = mat_vec(R, f[:, i])
             f[:, parent] += f_in_parent  # (3.24): f_i = F_i + f_{i+1}
             # (3.25): n_i = n_{i+1} + p* × f_{i+1} + ...  (p* from the parent origin to the child origin)
-            m_[:, parent] += _mat_vec(R, m_[:, i]) + _cross(translation[:, i], f_in_parent)
+            m_[:, parent] += mat_vec(R, m_[:, i]) + cross_rows(translation[:, i], f_in_parent)
     return tau, f, m_
