@@ -72,7 +72,7 @@ def retime_record(robot_path, path_name: str, options, settings, *, duration: fl
     """The provenance of a retimed trajectory (``rnecli retime``'s metadata): the robot, the path,
     the torque model (``options``, a :class:`~rnecli.pipeline.TorqueOptions`), toppra's outcome and
     the retiming ``settings`` (a :class:`~rnecli.retime.RetimeOptions`), in this order."""
-    return {"tool": "rnecli", "version": __version__, "command": "retime", "robot": Path(str(robot_path)).name,
+    return {"tool": "rnecli", "version": __version__, "command": "retime", "robot": base_name(robot_path),
             "robot_sha256": file_sha256(robot_path), "path": str(path_name), "params": base_name(params),
             "gravity": [float(g) for g in options.gravity], "friction": options.friction,
             "duration": duration, "grid_size": grid_size, "toppra_return_code": return_code, **settings.record()}

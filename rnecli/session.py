@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -27,6 +26,7 @@ from . import defaults
 from .analysis import (FrictionFit, ProgressObserver, ReportAccumulator, component_series, estimate_rows,
                        residual_series)
 from .io.atomic import AtomicOutput
+from .provenance import base_name
 
 
 @dataclass(frozen=True)
@@ -83,13 +83,9 @@ class TorqueAnalysis:
         ``report_path`` (atomically; ``-``: standard output). ``robot``/``trajectory`` name the
         files in the fit's header."""
         if self.fit is not None and fit_path:
-            write_text(fit_path, self.fit.to_toml(robot=base(robot), trajectory=base(trajectory)))
+            write_text(fit_path, self.fit.to_toml(robot=base_name(robot), trajectory=base_name(trajectory)))
         if report_path:
             write_text(report_path, self.report().to_json() + "\n")
-
-
-def base(path) -> str | None:
-    return None if path is None else Path(str(path)).name
 
 
 def write_text(path, text: str) -> None:
