@@ -50,3 +50,6 @@ BATCH_OUTPUT_FORMAT = "csv"
 # ----- Rerun recordings -----
 RERUN_MAX_RATE = 100.0  # Hz of trajectory time, for poses and wrench arrows
 RERUN_DECIMATE = 1  # every N-th sample of the time series
+
+# ----- MCAP results: the robot for viewers (/tf, /tf_static, /robot_description) -----
+TF_MAX_RATE = RERUN_MAX_RATE  # Hz of trajectory time, /tf messages at most (as the Rerun recording's poses)

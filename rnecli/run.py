@@ -17,6 +17,7 @@ from typing import Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
+from .defaults import TF_MAX_RATE
 from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
 from .loaders import load_robot
@@ -25,6 +26,7 @@ from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_unit
 from .provenance import RunInfo, retime_record, run_info, write_metadata_sidecar
 from .retime import RetimeOptions, RetimeResult, retime
 from .streaming import Peak
+from .transforms import TfSampler, output_tree
 from .trajectory import concatenate, match_joints
 
 
@@ -93,14 +95,17 @@ def result_mapping(chunk: TorqueChunk) -> dict:
 def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions = TorqueOptions(), *,
                 params=None, model: RobotModel | None = None, chunks: Iterable | None = None,
                 extra_series: Sequence[ExtraSeries] = (), observers: Sequence[ChunkObserver] = (),
-                writer_options: dict | None = None, read_options: dict | None = None) -> RunSummary:
+                writer_options: dict | None = None, read_options: dict | None = None,
+                tf: bool | None = None, tf_max_rate: float = TF_MAX_RATE) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
     ``trajectory_path`` then only names the source). ``extra_series`` add output columns;
     ``observers`` see every result chunk, then the summary. ``writer_options``/``read_options`` go
-    to the format's writer/reader. Raises :class:`InputError` on bad input; nothing is left at
-    ``output_path`` then.
+    to the format's writer/reader. ``tf``: an MCAP output also gets the robot's link poses on
+    ``/tf`` (at most ``tf_max_rate`` per s), ``/tf_static`` and ``/robot_description``
+    (:mod:`rnecli.transforms`); None = for URDF robots. Raises :class:`InputError` on bad input;
+    nothing is left at ``output_path`` then.
     """
     started = _time.perf_counter()
     if options.threads > 1:  # before the file's data fill this process (see start_workers)
@@ -129,6 +134,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     t0 = t_end = None
     info = None
     writer = None
+    tree = output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
+    sampler = TfSampler(tree) if tree is not None else None
     try:
         for chunk in torque_chunks(model, all_chunks(), options):
             if writer is None:
@@ -141,12 +148,15 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                                             wrenches=options.wrenches, metadata=info.as_dict(),
                                             frames={model.joint_names[i]: model.link_names[i]
                                                     for i in model.independent},
+                                            **({"tf": tree.tf_tree()} if tree is not None else {}),
                                             **(writer_options or {}))
                 opened.__enter__()
                 writer = opened  # only a writer that opened is closed (and its temporary removed) on error
             mapping = result_mapping(chunk)
             for extra in extra_series:
                 mapping[extra.name] = extra.compute(model, chunk, options)
+            if sampler is not None:  # the link poses of the samples that get a /tf message
+                mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position)
             writer.write(mapping)
             peak.update(np.abs(chunk.result.tau), chunk.trajectory.time)
             samples += chunk.trajectory.n_samples
@@ -237,10 +247,14 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
     info = retime_record(robot_path, Path(str(path_file)).name, options, settings, duration=result.duration,
                          grid_size=result.grid_size, return_code=result.return_code, params=params)
     t = result.trajectory
+    tree = output_tree(model, robot_path, output_path)
     with open_result_writer(output_path, model.independent_names, quantities=("position", "velocity", "acceleration"),
-                            metadata=info) as writer:
+                            metadata=info, **({"tf": tree.tf_tree()} if tree is not None else {})) as writer:
         # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
-        writer.write({"time": t.time, "position": t.position, "velocity": t.velocity,
-                      "acceleration": t.acceleration, "effort": result.effort})
+        mapping = {"time": t.time, "position": t.position, "velocity": t.velocity,
+                   "acceleration": t.acceleration, "effort": result.effort}
+        if tree is not None:
+            mapping["tf"] = TfSampler(tree).sample(t.time, t.position)
+        writer.write(mapping)
     write_metadata_sidecar(output_path, info)
     return RetimeRun(output=str(output_path), result=result, info=info, model=model, options=options)

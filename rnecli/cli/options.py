@@ -499,3 +499,87 @@ def performance_options() -> Decorator:
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
     )
+
+
+# ----- MCAP results for viewers: the robot (/tf, /tf_static, /robot_description) and log times ----
+
+
+@dataclass(frozen=True)
+class McapViewer(OptionGroup):
+    """What an MCAP result carries for a viewer beyond the JointStates: the robot's link poses
+    (``tf``: None = for URDF robots, at most ``tf_max_rate`` per s) and the log time of the
+    trajectory's time 0 (``start_time``: the text given, ISO 8601 or epoch seconds)."""
+
+    tf: bool | None = None
+    tf_max_rate: float = defaults.TF_MAX_RATE
+    start_time: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def run_options(self) -> dict:
+        """:func:`rnecli.run.run_torques`' keywords for the link poses."""
+        return {"tf": self.tf, "tf_max_rate": self.tf_max_rate}
+
+    def start_time_ns(self) -> int | None:
+        """--start-time in ns since the epoch (None when not given); a usage error when unreadable."""
+        return None if self.start_time is None else parse_start_time(self.start_time)
+
+    def check(self, trajectory, output) -> None:
+        """Usage errors for options that would be silently ignored: they need an .mcap output;
+        --start-time also needs a trajectory without stamps of its own (not .mcap)."""
+        mcap_output = str(output).lower().endswith(".mcap")
+        for name in ("tf", "tf_max_rate", "start_time"):
+            if name in self.changed and not mcap_output:
+                raise click.BadParameter("only applies to an .mcap output", param_hint=flag(name))
+        if self.start_time is not None and str(trajectory).lower().endswith(".mcap"):
+            raise click.BadParameter("an .mcap trajectory has its own time stamps, which the output keeps",
+                                     param_hint="--start-time")
+        if "tf_max_rate" in self.changed and self.tf is False:
+            raise click.BadParameter("applies only with --tf", param_hint="--tf-max-rate")
+        self.start_time_ns()
+
+
+def parse_start_time(text: str) -> int:
+    """``2026-12-16T09:00:00.5Z`` (ISO 8601; no zone = UTC) or ``1765875600.5`` (s since the epoch)
+    → int ns since the epoch, exact to the nanosecond (no float rounding)."""
+    import datetime
+    import re
+    from decimal import Decimal, InvalidOperation
+
+    value = text.strip()
+    try:
+        seconds = Decimal(value)
+        if seconds.is_finite():
+            return int(seconds * 1_000_000_000)
+    except InvalidOperation:
+        pass
+    match = re.fullmatch(r"(\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(?::\d{2})?)(?:\.(\d{1,9}))?(Z|[+-]\d{2}:?\d{2})?", value)
+    if match:
+        head, fraction, zone = match.groups()
+        zone = "+00:00" if zone in (None, "Z") else zone
+        try:
+            moment = datetime.datetime.fromisoformat(head.replace(" ", "T") + zone)
+        except ValueError:
+            moment = None
+        if moment is not None:
+            whole = int(moment.timestamp())
+            return whole * 1_000_000_000 + int((fraction or "0").ljust(9, "0"))
+    raise click.BadParameter(f"expected an ISO 8601 time (e.g. 2026-12-16T09:00:00Z; no zone = UTC) or seconds "
+                             f"since the epoch (e.g. 1765875600.25), got {text!r}", param_hint="--start-time")
+
+
+def mcap_viewer_options() -> Decorator:
+    """--tf/--no-tf, --tf-max-rate, --start-time (:class:`McapViewer`)."""
+    return options(
+        click.option("--tf/--no-tf", "tf", default=None,
+                     help="MCAP output: also write the robot's link poses (rnecli's forward kinematics) on /tf, the "
+                          "fixed joints' on /tf_static and the URDF on /robot_description, so that Foxglove's 3D "
+                          "panel shows the robot moving and the wrench frames attach [default: for URDF robots; "
+                          "--tf with a DH robot writes its frames only]."),
+        click.option("--tf-max-rate", type=_POSITIVE, default=defaults.TF_MAX_RATE, show_default=True, metavar="HZ",
+                     help="MCAP output: /tf messages per second of trajectory time at most (the first sample of "
+                          "each 1/HZ slot), as --rerun-max-rate for the Rerun recording."),
+        click.option("--start-time", metavar="TIME",
+                     help="MCAP output from a CSV/Parquet trajectory: the log time of its time 0, ISO 8601 "
+                          "(2026-12-16T09:00:00Z; no zone = UTC) or seconds since the epoch [default: "
+                          "1970-01-01]. Recorded in the file's rnecli metadata."),
+    )

@@ -8,9 +8,9 @@ import click
 
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, warn_model
-from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
-                      analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
-                      rerun_options, retime_limit_options, torque_model_options)
+from .options import (Analysis, McapInput, McapOutput, McapViewer, Performance, RetimeLimits, Rerun, TorqueModel,
+                      ViewerError, analysis_options, flag, mcap_options, mcap_viewer_options, output_option,
+                      performance_options, quiet_option, rerun_options, retime_limit_options, torque_model_options)
 from .retime import print_retime_summary
 
 
@@ -21,6 +21,7 @@ from .retime import print_retime_summary
 @torque_model_options()
 @quiet_option("Print nothing on success.")
 @mcap_options()
+@mcap_viewer_options()
 @click.option("--retime", is_flag=True,
               help="TRAJECTORY is a path of waypoints (positions only, any time column ignored): first make it "
                    "the time-optimal trajectory under the limits (as `rnecli retime`), then compute its torques.")
@@ -40,7 +41,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
     sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON); joints are
     matched by name in every message. An .mcap OUTPUT holds plain JointState messages
-    (effort = computed torques) that Foxglove, PlotJuggler and `ros2 bag play` open as they are.
+    (effort = computed torques) that Foxglove, PlotJuggler and `ros2 bag play` open as they are;
+    for a URDF robot also /tf, /tf_static and /robot_description, so that Foxglove's 3D panel
+    draws the robot moving from the output alone (--no-tf: not).
 
     With --retime, TRAJECTORY is a path of waypoints: it is first made the time-optimal
     trajectory under the robot's limits (see `rnecli retime --help`), then its torques are computed.
@@ -57,6 +60,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     Examples:
       rnecli torques arm.urdf motion.csv -o torques.csv --wrench tool0 0 0 -20 0 0 0
       rnecli torques arm.urdf bag.mcap -o torques.mcap --topic /joint_states --copy-input
+      rnecli torques arm.urdf motion.csv -o torques.mcap --start-time 2026-12-16T09:00:00Z   # robot on /tf
       rnecli torques arm.urdf bag.mcap -o torques.csv --absolute-time
       rnecli torques arm.urdf path.csv --retime --acceleration-limit 10 -o torques.csv
       rnecli torques arm.urdf motion.csv -o out.csv --fail-on-limit --effort-margin 0.9 --report r.json
@@ -75,7 +79,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     from ..session import DegreesHint, TorqueAnalysis
 
     model_options, limits = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx)
-    mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
+    mcap_in, mcap_out, viewer = McapInput.from_params(ctx), McapOutput.from_params(ctx), McapViewer.from_params(ctx)
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
@@ -85,6 +89,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
+    viewer.check(trajectory, output)
+    if viewer.start_time is not None:
+        writer_options["start_time_ns"] = viewer.start_time_ns()
     options = dataclasses.replace(options, threads=performance.threads)
     read_options.setdefault("chunk_rows", performance.chunk_size)
     if output == "-" or output.lower().endswith(".csv"):
@@ -111,7 +118,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
                      *([degrees_hint] if degrees_hint is not None else [])]
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
-                              read_options=read_options, writer_options=writer_options)
+                              read_options=read_options, writer_options=writer_options, **viewer.run_options())
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording

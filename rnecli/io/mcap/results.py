@@ -22,7 +22,10 @@ from ..atomic import AtomicOutput
 from ..jointstate import (JOINT_STATE, JOINT_STATE_JSONSCHEMA, JOINT_STATE_MSGDEF, WRENCH_STAMPED,
                           WRENCH_STAMPED_JSONSCHEMA, WRENCH_STAMPED_MSGDEF, encode_joint_states_json,
                           encode_wrench_stamped_json, joint_state_template, split_stamp, wrench_stamped_template)
-from .records import OP_MESSAGE, McapSource
+from ..tf import (ROBOT_DESCRIPTION_TOPIC, STRING, STRING_JSONSCHEMA, STRING_MSGDEF, TF_MESSAGE, TF_MESSAGE_JSONSCHEMA,
+                  TF_MESSAGE_MSGDEF, TF_STATIC_TOPIC, TF_TOPIC, TfTree, encode_string, encode_tf_messages,
+                  encode_tf_messages_json, fill_tf_messages, tf_message_template)
+from .records import OP_MESSAGE, McapSource, MessageBatch
 from .writer import McapFileWriter, batch_records, layout_records
 
 # The ros2 profile requires channel metadata 'offered_qos_profiles' (YAML, as rosbag2 writes it): a
@@ -31,6 +34,9 @@ _INFINITE = "\n    sec: 9223372036\n    nsec: 854775807"
 ROS2_QOS_PROFILES = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:" + _INFINITE +
                      "\n  lifespan:" + _INFINITE + "\n  liveliness: 1\n  liveliness_lease_duration:" + _INFINITE +
                      "\n  avoid_ros_namespace_conventions: false")
+# /tf_static and /robot_description are latched: their publishers offer transient-local durability
+# (1; volatile is 2), so that a late subscriber (`ros2 bag play` to a viewer started later) gets them.
+ROS2_LATCHED_QOS_PROFILES = ROS2_QOS_PROFILES.replace("durability: 2", "durability: 1")
 
 
 #: A channel of the output: "effort", "measured_effort", an extra series' name, or ("wrench", joint).
@@ -52,12 +58,21 @@ class McapResultWriter:
     extra series (JointState with the series as effort). Times: ``time_ns`` when the chunk has it
     (the input's stamps), else ``round(time · 10⁹)``. ``copy_input``: an MCAP whose channels are
     copied in as well. ``format``: ``cdr`` (ROS 2) or ``json`` (JSON with a jsonschema).
+
+    ``tf`` (a :class:`~rnecli.io.tf.TfTree`): also ``/tf`` (TFMessage, the moving joints'
+    transforms, from chunks' ``tf`` = (rows, values (m, n, 7)), the samples picked by the caller),
+    ``/tf_static`` (the fixed joints', once) and ``/robot_description`` (the URDF text, once), the
+    last two latched (transient-local QoS), at the first sample's time. ``start_time_ns``: the
+    log time of ``time`` = 0 for chunks without ``time_ns`` (default 0, 1970-01-01); what was used
+    is recorded in the ``rnecli`` metadata as ``log_time_origin``. The computation of the
+    transforms is not this writer's: see :mod:`rnecli.transforms`.
     """
 
     def __init__(self, path, joint_names, *, quantities=("position", "velocity", "acceleration", "effort"),
                  extra=(), wrenches=False, metadata=None, output_topic: str = OUTPUT_TOPIC,
                  format: str = MCAP_FORMAT, copy_input=None, frames=None, salvage: bool = False,
-                 chunk_bytes: int = 1 << 20, **_ignored):
+                 chunk_bytes: int = 1 << 20, tf: TfTree | None = None, start_time_ns: int | None = None,
+                 **_ignored):
         if format not in MCAP_FORMATS:
             raise ValueError("format must be 'cdr' or 'json'")
         self.path = path
@@ -77,6 +92,11 @@ class McapResultWriter:
         self._layout: tuple | None = None  # the CDR row layout, made with the first chunk
         self._buffer: np.ndarray | None = None
         self.rows = 0
+        self.tf = tf
+        self.start_time_ns = start_time_ns
+        self.tf_messages = 0
+        self._tf_layout: tuple | None = None
+        self._origin_recorded = False
 
     @property
     def _writer(self) -> McapFileWriter:
@@ -90,10 +110,25 @@ class McapResultWriter:
         handle = self._output.__enter__()
         self._file = McapFileWriter(handle, chunk_bytes=self.chunk_bytes)
         self._file.start("ros2" if self.format == "cdr" else "", f"rnecli {__version__}")
-        if self.metadata:
-            self._file.add_metadata("rnecli", {k: v if isinstance(v, str) else json.dumps(v)
-                                               for k, v in self.metadata.items()})
         return self
+
+    def _write_metadata(self, stamped: bool | None) -> None:
+        """The ``rnecli`` metadata record, with where the log times come from (known from the first chunk)."""
+        metadata = dict(self.metadata)
+        if stamped:
+            metadata["log_time_origin"] = "the input's time stamps"
+        elif stamped is not None:
+            start = int(self.start_time_ns or 0)
+            metadata["log_time_origin"] = (f"{_iso(start)} = time 0 of the trajectory"
+                                           + (" (--start-time)" if self.start_time_ns is not None else
+                                              " (the epoch: no start time given)"))
+            metadata["start_time_ns"] = start
+        if self.tf is not None:
+            metadata["tf"] = {"max_rate_hz": self.tf.max_rate, "moving": len(self.tf.dynamic),
+                              "static": len(self.tf.static), "robot_description": self.tf.robot_description is not None}
+        if metadata:
+            self._writer.add_metadata("rnecli", {k: v if isinstance(v, str) else json.dumps(v)
+                                                 for k, v in metadata.items()})
 
     def _register(self, measured: bool):
         f = self._writer
@@ -111,6 +146,8 @@ class McapResultWriter:
         def channel(topic, schema):
             return f.add_channel(topic, encoding, schema, metadata)
         channels: dict[ChannelKey, int] = {"effort": channel(self.output_topic, joint_schema)}
+        if self.tf is not None:
+            self._register_tf(channels)
         if measured:
             channels["measured_effort"] = channel(MEASURED_EFFORT_TOPIC, joint_schema)
         for name in self.extra:
@@ -120,17 +157,117 @@ class McapResultWriter:
                 channels[("wrench", joint)] = channel(WRENCH_TOPIC_PREFIX + _topic_part(joint), wrench_schema)
         self._channels = channels
 
+    def _register_tf(self, channels: dict) -> None:
+        f = self._writer
+        if self.format == "cdr":
+            tf_schema = f.add_schema(TF_MESSAGE, "ros2msg", TF_MESSAGE_MSGDEF.encode())
+            string_schema = f.add_schema(STRING, "ros2msg", STRING_MSGDEF.encode())
+            live = {"offered_qos_profiles": ROS2_QOS_PROFILES}
+            latched = {"offered_qos_profiles": ROS2_LATCHED_QOS_PROFILES}
+        else:
+            tf_schema = f.add_schema(TF_MESSAGE, "jsonschema", json.dumps(TF_MESSAGE_JSONSCHEMA).encode())
+            string_schema = f.add_schema(STRING, "jsonschema", json.dumps(STRING_JSONSCHEMA).encode())
+            live, latched = {}, {}
+        assert self.tf is not None
+        if self.tf.dynamic:
+            channels["tf"] = f.add_channel(TF_TOPIC, self.format, tf_schema, live)
+        if self.tf.static:
+            channels["tf_static"] = f.add_channel(TF_STATIC_TOPIC, self.format, tf_schema, latched)
+        if self.tf.robot_description is not None:
+            channels["robot_description"] = f.add_channel(ROBOT_DESCRIPTION_TOPIC, self.format, string_schema, latched)
+
+    def _write_latched(self, t0: int) -> None:
+        """/tf_static and /robot_description, once, at the first sample's log time (before it)."""
+        tf = self.tf
+        assert tf is not None
+        blocks = []
+        if "tf_static" in self._channels:
+            frames = [(p, c) for p, c, _ in tf.static]
+            values = np.stack([v for _, _, v in tf.static])[None]
+            payload = (encode_tf_messages(np.array([t0]), frames, values)[0].tobytes() if self.format == "cdr"
+                       else encode_tf_messages_json(np.array([t0]), frames, values)[0])
+            blocks.append((self._channels["tf_static"], [payload]))
+        if "robot_description" in self._channels:
+            text = tf.robot_description or ""
+            payload = encode_string(text) if self.format == "cdr" else json.dumps({"data": text}).encode()
+            blocks.append((self._channels["robot_description"], [payload]))
+        if blocks:
+            self._writer.write_records(*layout_records(blocks, np.array([t0], np.int64)))
+
+    def _tf_records(self, chunk, time_ns):
+        """The chunk's /tf Message records, (m, S) uint8, and the sample row each follows."""
+        assert self.tf is not None
+        rows, values = chunk.get("tf", (np.empty(0, np.int64), None))
+        rows = np.asarray(rows, np.int64)
+        m = len(rows)
+        if m == 0:
+            return rows, None
+        stamps = np.asarray(time_ns, np.int64)[rows]
+        if self.format == "json":
+            payloads = encode_tf_messages_json(stamps, self.tf.dynamic, values)
+            records, _, _, offsets = layout_records([(self._channels["tf"], payloads)], stamps, self.tf_messages)
+            self.tf_messages += m
+            return rows, (records, offsets)
+        if self._tf_layout is None:
+            template, stamp_offsets, value_offsets = tf_message_template(self.tf.dynamic)
+            head = struct.pack("<BQH", OP_MESSAGE, 22 + len(template), self._channels["tf"]) + b"\0" * 20
+            self._tf_layout = (np.frombuffer(head + template, np.uint8), stamp_offsets + 31, value_offsets + 31)
+        row, stamp_offsets, value_offsets = self._tf_layout
+        S = len(row)
+        out = np.empty((m, S), np.uint8)
+        out[:] = row
+        fill_tf_messages(out, stamps, values, stamp_offsets, value_offsets)
+        sequence = ((self.tf_messages + np.arange(m)) % (1 << 32)).astype("<u4")
+        out[:, 11:15] = sequence.view(np.uint8).reshape(m, 4)
+        out[:, 15:23] = stamps.astype("<u8").view(np.uint8).reshape(m, 8)
+        out[:, 23:31] = out[:, 15:23]
+        self.tf_messages += m
+        return rows, (out.reshape(-1), np.arange(m, dtype=np.int64) * S)
+
+    def _with_tf(self, main, chunk, time_ns):
+        """The chunk's records with its /tf records interleaved, each right after its sample's
+        messages (so the file stays in log-time order), in one vectorised insertion."""
+        records, channel, times, offsets = main
+        rows, tf = self._tf_records(chunk, time_ns)
+        if tf is None:
+            return main
+        tf_records, tf_offsets = tf
+        n, m = len(time_ns), len(rows)
+        # Where each sample's messages end in the chunk's records (K per sample): there its /tf record goes.
+        sample_of_record = np.repeat(np.arange(n), len(offsets) // n)
+        record_ends = np.append(offsets[1:], len(records))
+        sample_end = np.zeros(n, np.int64)
+        np.maximum.at(sample_end, sample_of_record, record_ends)
+        insert_at = sample_end[rows]  # byte position in the main records
+        sizes = np.diff(np.append(tf_offsets, len(tf_records)))
+        merged = np.insert(records, np.repeat(insert_at, sizes), tf_records)
+        # New offsets: a main record moves by the /tf bytes inserted before it; /tf record k starts
+        # at its insertion point plus the /tf bytes (earlier ones and main ones) before it.
+        shift = np.concatenate([[0], np.cumsum(sizes)])
+        main_offsets = offsets + shift[np.searchsorted(insert_at, offsets, side="right")]
+        tf_at = insert_at + shift[:-1]
+        all_offsets = np.concatenate([main_offsets, tf_at])
+        order = np.argsort(all_offsets, kind="stable")
+        all_channel = np.concatenate([channel, np.full(m, self._channels["tf"], np.int64)])
+        all_times = np.concatenate([times, np.asarray(time_ns, np.int64)[rows]])
+        return merged, all_channel[order], all_times[order], all_offsets[order]
+
     def write(self, chunk) -> None:
         time_ns = chunk.get("time_ns")
+        stamped = time_ns is not None
         if time_ns is None:
-            time_ns = np.round(np.asarray(chunk["time"], float) * 1e9).astype(np.int64)
+            time_ns = np.round(np.asarray(chunk["time"], float) * 1e9).astype(np.int64) + int(self.start_time_ns or 0)
         if np.any(time_ns < 0):
             raise InputError(str(self.path), None, "MCAP log times cannot be negative (the trajectory's time "
                              "starts before 0 s)")
         if not self._channels:
+            self._write_metadata(stamped)
             self._register("measured_effort" in chunk and chunk["measured_effort"] is not None)
+            if self.tf is not None and len(time_ns):
+                self._write_latched(int(time_ns[0]))
         if self.format == "cdr":
-            self._writer.write_records(*self._cdr_records(chunk, time_ns))
+            main = self._cdr_records(chunk, time_ns)
+            self._writer.write_records(*(self._with_tf(main, chunk, time_ns) if "tf" in self._channels else main))
             self.rows += len(time_ns)
             return
         joint_state, wrench = encode_joint_states_json, encode_wrench_stamped_json
@@ -145,8 +282,8 @@ class McapResultWriter:
             for j, joint in enumerate(names):
                 blocks.append((self._channels[("wrench", joint)], wrench(time_ns, self.frames.get(joint, ""),
                                                                          chunk["force"][:, j], chunk["moment"][:, j])))
-        records, channel, times, offsets = layout_records(blocks, time_ns, self.rows)
-        self._writer.write_records(records, channel, times, offsets)
+        main = layout_records(blocks, time_ns, self.rows)
+        self._writer.write_records(*(self._with_tf(main, chunk, time_ns) if "tf" in self._channels else main))
         self.rows += len(time_ns)
 
     def _cdr_layout(self, chunk):
@@ -225,18 +362,26 @@ class McapResultWriter:
         source = McapSource(self.copy_input, salvage=self.salvage)
         f = self._writer
         schema_map = {sid: f.add_schema(s.name, s.encoding, s.data) for sid, s in sorted(source.schemas.items())}
+        # The input's own /tf, /tf_static, /robot_description would contradict (or repeat) the ones
+        # written from the computed motion: with tf, those channels are left out of the copy.
+        ours = {TF_TOPIC, TF_STATIC_TOPIC, ROBOT_DESCRIPTION_TOPIC} if self.tf is not None else set()
         channel_map = {cid: f.add_channel(c.topic, c.message_encoding, schema_map.get(c.schema_id, 0), c.metadata)
-                       for cid, c in sorted(source.channels.items())}
+                       for cid, c in sorted(source.channels.items()) if c.topic not in ours}
         for batch in source.batches(None):
-            known = np.isin(batch.channel_id, list(channel_map))
+            known = np.isin(batch.channel_id, list(source.channels))
             if not known.all():
                 raise InputError(source.path, None, "a message refers to a channel that is not defined")
+            if len(channel_map) < len(source.channels):
+                keep = np.isin(batch.channel_id, list(channel_map))
+                batch = MessageBatch(batch.channel_id[keep], batch.log_time[keep], batch.publish_time[keep],
+                                     batch.sequence[keep], batch.buffer, batch.offsets[keep], batch.lengths[keep])
             f.write_records(*batch_records(batch, channel_map))
 
     def __exit__(self, exc_type, exc, tb):
         try:
             if exc_type is None:
                 if not self._channels:
+                    self._write_metadata(None)
                     self._register(False)
                 if self.copy_input is not None:
                     self._copy()
@@ -246,3 +391,12 @@ class McapResultWriter:
             raise
         self._output.__exit__(exc_type, exc, tb)
         return False
+
+
+def _iso(stamp_ns: int) -> str:
+    """An int64 ns time since the epoch as ISO 8601 UTC, to the nanosecond."""
+    import datetime
+
+    seconds, nanoseconds = divmod(int(stamp_ns), 1_000_000_000)
+    moment = datetime.datetime.fromtimestamp(seconds, datetime.timezone.utc)
+    return moment.strftime("%Y-%m-%dT%H:%M:%S") + (f".{nanoseconds:09d}".rstrip("0") if nanoseconds else "") + "Z"
