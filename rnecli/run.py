@@ -251,7 +251,7 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
     with open_result_writer(output_path, model.independent_names, quantities=("position", "velocity", "acceleration"),
                             metadata=info, **({"tf": tree.tf_tree()} if tree is not None else {})) as writer:
         # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
-        mapping = {"time": t.time, "position": t.position, "velocity": t.velocity,
+        mapping: dict = {"time": t.time, "position": t.position, "velocity": t.velocity,
                    "acceleration": t.acceleration, "effort": result.effort}
         if tree is not None:
             mapping["tf"] = TfSampler(tree).sample(t.time, t.position)

@@ -178,7 +178,11 @@ def test_output_with_measured_effort_wrenches_and_custom_topic(tmp_path):
         for kind, field in (("force", "force"), ("moment", "torque")):
             got = np.array([[getattr(getattr(w, field), a) for a in "xyz"] for w in values])
             assert np.array_equal(got, np.column_stack([table[f"{kind}/{joint}/{a}"] for a in "xyz"]))
-    assert summary.statistics.message_count == 200 * (2 + 7)
+    # Issue 14: a URDF robot's output also has /tf (at most 100 per s), /tf_static and /robot_description.
+    viewer = {c.id for c in summary.channels.values() if c.topic in ("/tf", "/tf_static", "/robot_description")}
+    assert len(viewer) == 3
+    counts = summary.statistics.channel_message_counts
+    assert summary.statistics.message_count - sum(counts[i] for i in viewer) == 200 * (2 + 7)
 
 
 def test_json_input_schemaless_and_foxglove_give_the_same_torques(tmp_path):
@@ -394,7 +398,7 @@ def test_cli_absolute_time_and_options(tmp_path, messy):
                                   "--output-topic", "/effort", "--copy-input", "--format", "cdr", "-q"])
     assert result.exit_code == 0, result.output
     topics, _, _, _ = decoded(tmp_path / "o.mcap")
-    assert set(topics) == {"/effort", "/joint_states"}
+    assert set(topics) == {"/effort", "/joint_states", "/tf", "/tf_static", "/robot_description"}  # issue 14: + the robot
 
 
 @pytest.mark.parametrize("layout", ["lz4", "uncompressed", "no_index", "no_chunks"])
