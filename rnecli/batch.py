@@ -38,7 +38,7 @@ from .provenance import batch_record, has_sidecar
 from .session import AnalysisOptions, analysis_hooks
 
 #: Trajectory files a folder input contributes (matched case-insensitively).
-BATCH_SUFFIXES = (".csv", ".mcap")
+BATCH_SUFFIXES = (".csv", ".mcap", ".parquet", ".feather", ".arrow")  # the columnar ones: rnecli.io.parquet
 REPORT_NAME = "report.json"
 CONNECT_TIMEOUT_S = 20  # to reach a Dask scheduler
 

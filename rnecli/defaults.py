@@ -44,7 +44,7 @@ END_VELOCITY = 0.0
 RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
 
 # ----- batch -----
-BATCH_OUTPUT_FORMATS = ("csv", "mcap")
+BATCH_OUTPUT_FORMATS = ("csv", "mcap", "parquet", "feather")
 BATCH_OUTPUT_FORMAT = "csv"
 
 # ----- Rerun recordings -----

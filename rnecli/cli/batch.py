@@ -36,7 +36,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
           **_):  # the torque model, analysis and MCAP values: read back as the groups' objects
     """Joint torques of ROBOT along each of many trajectory files, in parallel.
 
-    INPUTS are files, folders (their *.csv and *.mcap files) and glob patterns (quote them;
+    INPUTS are files, folders (their *.csv, *.mcap, *.parquet, *.feather, *.arrow files) and glob patterns (quote them;
     '**' recurses). Each input gets the same computation as 'rnecli torques' with the same
     options, written to DIR/<base name>.<format>; DIR/report.json lists every file with its
     peak |effort| per joint, the joints over their effort limit, or its error. A file that
@@ -79,8 +79,8 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
                                "and there are none")
     writer_options = {}
     if mcap_in.absolute_time:
-        if extension != ".csv":
-            raise click.BadParameter("applies to CSV results", param_hint="--absolute-time")
+        if extension not in (".csv", ".parquet", ".feather"):
+            raise click.BadParameter("applies to CSV (or Parquet/Feather) results", param_hint="--absolute-time")
         writer_options["absolute_time"] = True
     if "output_topic" in mcap_out.changed:
         if extension != ".mcap":

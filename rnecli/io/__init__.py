@@ -14,6 +14,10 @@ from ..trajectory import Trajectory
 
 TRAJECTORY_FORMATS = (".csv", ".mcap")
 RESULT_FORMATS = (".csv", ".mcap")
+# Columnar (rnecli.io.parquet): the CSV's columns in Parquet or Arrow IPC (Feather v2).
+COLUMNAR_FORMATS = (".parquet", ".feather", ".arrow")
+TRAJECTORY_FORMATS += COLUMNAR_FORMATS
+RESULT_FORMATS += COLUMNAR_FORMATS
 
 
 def trajectory_format(path) -> str:
@@ -47,6 +51,9 @@ def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None,
     if trajectory_format(path) == ".mcap":
         from .mcap import read_mcap_chunks
         return read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
+    if trajectory_format(path) in COLUMNAR_FORMATS:
+        from .parquet import read_columnar_chunks
+        return read_columnar_chunks(path, require_time=require_time, joint_names=joint_names, **options)
     from .csv import read_csv_chunks
     return read_csv_chunks(path, require_time=require_time, joint_names=joint_names, **options)
 
@@ -62,6 +69,11 @@ def open_result_writer(path, joint_names, *, quantities, extra=(), wrenches=Fals
                                 metadata=metadata, **format_options)
     import inspect
 
+    if result_format(path) in COLUMNAR_FORMATS:
+        from .parquet import ColumnarResultWriter
+        accepted = inspect.signature(ColumnarResultWriter).parameters
+        return ColumnarResultWriter(path, joint_names, quantities=quantities, extra=extra, wrenches=wrenches,
+                                    metadata=metadata, **{k: v for k, v in format_options.items() if k in accepted})
     from .csv import CsvResultWriter
     # Options meant for other formats (MCAP's topics, frames...) are not the CSV writer's: pass on
     # only those it takes (absolute_time, ...).

@@ -1,0 +1,255 @@
+"""Parquet and Arrow IPC (Feather v2) trajectories in, results out: the CSV columns, columnar.
+
+The same column names as CSV (:mod:`rnecli.io.csv`): input ``time`` (s), ``position/<joint>`` or a
+bare ``<joint>``, optional ``velocity/…``, ``acceleration/…``, ``effort/…`` (any numeric type,
+read as float64; other columns are not read); output ``time``, ``position/…`` … ``effort/…``,
+extra series, ``force|moment/<joint>/x|y|z``, all float64, so values round-trip bit for bit (no
+text in between). By extension: ``.parquet``; ``.feather`` or ``.arrow`` (Arrow IPC file format;
+an IPC *stream* is read too).
+
+Streaming: a Parquet file is read a row group's batches at a time (``iter_batches``), an IPC file
+a record batch at a time (memory-mapped), and results are written one row group / record batch
+per result chunk, so memory is bounded by the chunk size whatever the file's length.
+
+Metadata: what the run used (the content of a CSV result's ``.meta.json``) is in the file
+itself, as the schema's key-value metadata ``rnecli`` (JSON); no sidecar is written (a columnar
+file carries its own metadata, as MCAP does): ``pyarrow.parquet.read_schema(path).metadata[b"rnecli"]``.
+Units: SI, radians, as everywhere.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from ..defaults import CHUNK_SAMPLES
+from ..errors import InputError
+from ..trajectory import Trajectory, check_finite, check_time
+from .atomic import AtomicOutput
+from .csv import QUANTITIES, parse_header, result_columns
+
+PARQUET_SUFFIXES = (".parquet",)
+ARROW_SUFFIXES = (".feather", ".arrow")
+COLUMNAR_SUFFIXES = PARQUET_SUFFIXES + ARROW_SUFFIXES
+METADATA_KEY = b"rnecli"
+
+
+def _is_parquet(path) -> bool:
+    return Path(str(path)).suffix.lower() in PARQUET_SUFFIXES
+
+
+class _Source:
+    """An open Parquet or IPC file: its schema and its record batches of the columns asked for."""
+
+    def __init__(self, path):
+        import pyarrow as pa
+
+        self.path = str(path)
+        try:
+            if _is_parquet(path):
+                import pyarrow.parquet as pq
+
+                self._parquet = pq.ParquetFile(self.path, memory_map=True)
+                self.schema = self._parquet.schema_arrow
+            else:
+                self._parquet = None
+                source = pa.memory_map(self.path, "r")
+                try:
+                    self._ipc = pa.ipc.open_file(source)
+                except pa.ArrowInvalid:  # not the file format: maybe an IPC stream
+                    source.seek(0)
+                    self._ipc = pa.ipc.open_stream(source)
+                self.schema = self._ipc.schema
+        except (pa.ArrowInvalid, OSError) as error:
+            kind = "Parquet" if _is_parquet(path) else "Arrow IPC (Feather)"
+            raise InputError(self.path, None, f"not a readable {kind} file ({error})") from None
+
+    def batches(self, columns: list[str], rows: int):
+        if self._parquet is not None:
+            yield from self._parquet.iter_batches(batch_size=max(rows, 1), columns=columns)
+            return
+        reader = self._ipc
+        if hasattr(reader, "num_record_batches"):
+            for i in range(reader.num_record_batches):
+                yield reader.get_batch(i).select(columns)
+        else:
+            for batch in reader:
+                yield batch.select(columns)
+
+
+def _float_column(batch, name: str, source: str, first_row: int) -> np.ndarray:
+    """Column ``name`` as float64; a null is an error naming its row (1 = the first data row)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    values = batch.column(name)
+    if values.null_count:
+        bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
+        raise InputError(source, f"row {first_row + bad}, column '{name}'", "expected a finite number, got a null")
+    if not pa.types.is_floating(values.type):
+        values = pc.cast(values, pa.float64())
+    return np.asarray(values.to_numpy(zero_copy_only=False), np.float64)
+
+
+def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
+                         joint_names=None, **_ignored) -> Iterator[Trajectory]:
+    """Yield the trajectory in a Parquet/Feather file as :class:`Trajectory` chunks of exactly
+    ``chunk_rows`` samples (the last one fewer), with the CSV reader's checks: every used value
+    finite, time strictly increasing across the file. ``require_time=False``: a path of waypoints
+    (any time column ignored, ``time`` = row index). ``joint_names``: the joints wanted (other
+    joints' columns are not read). Rows are numbered from 1, the first data row."""
+    import pyarrow as pa
+
+    source = _Source(path)
+    name = source.path
+    header = list(source.schema.names)
+    time_column, layout = parse_header(header, name, require_time=require_time)
+    file_joints = tuple(layout["position"])
+    if joint_names is not None:
+        wanted = set(joint_names)
+        layout = {q: {j: c for j, c in columns.items() if j in wanted} for q, columns in layout.items()}
+    joints = tuple(layout["position"])
+    present = {q: all(j in layout[q] for j in joints) and bool(layout[q]) for q in QUANTITIES[1:]}
+    for quantity in QUANTITIES[1:]:
+        if layout[quantity] and not present[quantity]:
+            missing = [j for j in joints if j not in layout[quantity]]
+            raise InputError(name, "header", f"has {quantity} columns but none for joint '{missing[0]}' "
+                             f"(give {quantity}/<joint> for every joint, or for none)")
+    used = ([time_column] if time_column else []) + [layout[q][j] for q in QUANTITIES
+                                                     if q == "position" or present[q] for j in joints]
+    for column in used:
+        kind = source.schema.field(column).type
+        if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
+            raise InputError(name, f"column '{column}'", f"expected numbers (float or integer), found type {kind}")
+    first_row, last_time = 1, None
+    carry: dict | None = None
+    for batch in source.batches(used, chunk_rows):
+        rows = batch.num_rows
+        if rows == 0:
+            continue
+        if time_column:
+            time = _float_column(batch, time_column, name, first_row)
+            check_time(time, name, first_row=first_row, column=time_column)
+            if last_time is not None and not time[0] > last_time:
+                raise InputError(name, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
+                                 f"time, got {float(time[0])!r} after {float(last_time)!r}")
+            last_time = time[-1]
+        else:
+            time = np.arange(first_row - 1, first_row - 1 + rows, dtype=float)
+        series = {"time": time}
+        for quantity in QUANTITIES:
+            if quantity == "position" or present[quantity]:
+                values = np.empty((rows, len(joints)))
+                for k, joint in enumerate(joints):
+                    values[:, k] = _float_column(batch, layout[quantity][joint], name, first_row)
+                check_finite(values, [layout[quantity][j] for j in joints], name, None, first_row=first_row)
+                series[quantity] = values
+        first_row += rows
+        if carry is not None:
+            series = {key: np.concatenate([carry[key], value]) for key, value in series.items()}
+            carry = None
+        available, start = len(series["time"]), 0
+        while available - start >= chunk_rows:
+            yield _chunk(series, start, start + chunk_rows, joints, name, file_joints)
+            start += chunk_rows
+        if start < available:
+            carry = {key: value[start:] for key, value in series.items()}
+    if carry is not None:
+        yield _chunk(carry, 0, len(carry["time"]), joints, name, file_joints)
+
+
+def _chunk(series, start, stop, joints, source, file_joints) -> Trajectory:
+    def cut(key):
+        values = series.get(key)
+        return None if values is None else values[start:stop]
+    return Trajectory(time=cut("time"), joint_names=joints, position=cut("position"), velocity=cut("velocity"),
+                      acceleration=cut("acceleration"), effort=cut("effort"), source=source,
+                      metadata={"file_joints": file_joints})
+
+
+def read_metadata(path) -> dict | None:
+    """The ``rnecli`` metadata a result file carries (None when it has none)."""
+    metadata = _Source(path).schema.metadata or {}
+    return json.loads(metadata[METADATA_KEY]) if METADATA_KEY in metadata else None
+
+
+class ColumnarResultWriter:
+    """Write result chunks to a Parquet or Feather file atomically (same interface as
+    ``CsvResultWriter``): the CSV's columns, float64, one row group / record batch per chunk,
+    the run's ``metadata`` as the schema's ``rnecli`` key-value metadata (JSON).
+    ``absolute_time``: ``time`` = the chunks' ``time_ns`` / 10⁹ when they have it (MCAP input)."""
+
+    def __init__(self, path, joint_names, *, quantities=("position", "velocity", "acceleration", "effort"),
+                 extra=(), wrenches=False, metadata=None, absolute_time: bool = False, compression: str | None = None,
+                 **_ignored):
+        if str(path) == "-":
+            raise InputError("-", None, "Parquet/Feather output cannot go to standard output (give a file name)")
+        self.path = path
+        self.joint_names = tuple(joint_names)
+        self.quantities = tuple(quantities)
+        self.extra = tuple(extra)
+        self.wrenches = wrenches
+        self.metadata = dict(metadata or {})
+        self.absolute_time = absolute_time
+        self.parquet = _is_parquet(path)
+        # Parquet: snappy, its default (fast; float data compresses little anyway). Feather: lz4, pyarrow's default.
+        self.compression = compression or ("snappy" if self.parquet else "lz4")
+        self.columns = result_columns(self.joint_names, quantities=self.quantities, extra=self.extra,
+                                      wrenches=wrenches)
+        self._output = AtomicOutput(path)
+        self._writer = None
+        self.rows = 0
+
+    def __enter__(self):
+        import pyarrow as pa
+
+        handle = self._output.__enter__()
+        metadata = {METADATA_KEY: json.dumps(self.metadata).encode()} if self.metadata else None
+        self._schema = pa.schema([(c, pa.float64()) for c in self.columns], metadata=metadata)
+        try:
+            if self.parquet:
+                import pyarrow.parquet as pq
+
+                self._writer = pq.ParquetWriter(handle, self._schema, compression=self.compression)
+            else:
+                options = pa.ipc.IpcWriteOptions(compression=self.compression)
+                self._writer = pa.ipc.new_file(handle, self._schema, options=options)
+        except BaseException as error:
+            self._output.__exit__(type(error), error, error.__traceback__)
+            raise
+        return self
+
+    def write(self, chunk) -> None:
+        import pyarrow as pa
+
+        time = chunk["time"]
+        if self.absolute_time and chunk.get("time_ns") is not None:
+            time = np.asarray(chunk["time_ns"]) / 1e9
+        arrays = [np.ascontiguousarray(time, dtype=float)]
+        for quantity in self.quantities + self.extra:
+            values = np.asarray(chunk[quantity], float)
+            arrays += [values[:, k] for k in range(len(self.joint_names))]
+        if self.wrenches:
+            for kind in ("force", "moment"):
+                values = np.asarray(chunk[kind], float)
+                arrays += [values[:, k, a] for k in range(len(self.joint_names)) for a in range(3)]
+        batch = pa.RecordBatch.from_arrays([pa.array(a) for a in arrays], schema=self._schema)
+        assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
+        if self.parquet:
+            self._writer.write_batch(batch, row_group_size=max(batch.num_rows, 1))
+        else:
+            self._writer.write_batch(batch)
+        self.rows += batch.num_rows
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            if self._writer is not None:
+                self._writer.close()
+        except BaseException as error:
+            self._output.__exit__(type(error), error, error.__traceback__)
+            raise
+        self._output.__exit__(exc_type, exc, tb)
+        return False
