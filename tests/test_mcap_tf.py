@@ -150,7 +150,8 @@ def test_rosbags_reads_tf_static_and_description_latched(torso_output):
         ours = decoded(torso_output, ["/tf"])["/tf"][0][1]
         for a, b in zip(message.transforms, ours.transforms):
             assert (a.header.frame_id, a.child_frame_id) == (b.header.frame_id, b.child_frame_id)
-            assert a.transform.rotation.w == b.transform.rotation.w and a.transform.translation.x == b.transform.translation.x
+            assert a.transform.rotation.w == b.transform.rotation.w
+            assert a.transform.translation.x == b.transform.translation.x
         # The wrench frame ids name links that the tree holds.
         wrench = connections["/rnecli/wrench/right_elbow"]
         raw = next(reader.messages(connections=[wrench]))[2]

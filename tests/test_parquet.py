@@ -112,7 +112,7 @@ def test_bad_columnar_input_is_one_line(tmp_path):
     for k, (columns, expected) in enumerate(cases):
         path = tmp_path / f"bad{k}.parquet"
         pq.write_table(pa.table(columns), path)
-        assert_one_line_input_error(lambda: list(read_trajectory_chunks(path)), str(path), expected)
+        assert_one_line_input_error(lambda path=path: list(read_trajectory_chunks(path)), str(path), expected)
     junk = tmp_path / "junk.feather"
     junk.write_bytes(b"not arrow at all")
     assert_one_line_input_error(lambda: list(read_trajectory_chunks(junk)), str(junk), "not a readable Arrow IPC")
