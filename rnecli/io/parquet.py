@@ -213,7 +213,10 @@ class ColumnarResultWriter:
             if self.parquet:
                 import pyarrow.parquet as pq
 
-                self._writer = pq.ParquetWriter(handle, self._schema, compression=self.compression)
+                # No dictionary encoding: measured float columns almost never repeat, and trying it
+                # first made writing ~6× slower (pyarrow's default) for a larger file.
+                self._writer = pq.ParquetWriter(handle, self._schema, compression=self.compression,
+                                                use_dictionary=False)
             else:
                 options = pa.ipc.IpcWriteOptions(compression=self.compression)
                 self._writer = pa.ipc.new_file(handle, self._schema, options=options)
