@@ -12,8 +12,8 @@ from typing import Iterator
 from ..errors import InputError
 from ..trajectory import Trajectory
 
-TRAJECTORY_FORMATS = (".csv", ".mcap")
-RESULT_FORMATS = (".csv", ".mcap")
+TRAJECTORY_FORMATS: tuple[str, ...] = (".csv", ".mcap")
+RESULT_FORMATS: tuple[str, ...] = (".csv", ".mcap")
 # Columnar (rnecli.io.parquet): the CSV's columns in Parquet or Arrow IPC (Feather v2).
 COLUMNAR_FORMATS = (".parquet", ".feather", ".arrow")
 TRAJECTORY_FORMATS += COLUMNAR_FORMATS

@@ -428,9 +428,12 @@ def encode_wrench_stamped_json(stamp_ns, frame_id, force, torque):
                        separators=(",", ":"), allow_nan=False).encode() for i in range(len(secs))]
 
 
-def decode_json_joint_state(message: dict):
+def decode_json_joint_state(message: dict, *, acceleration: bool = False):
     """(stamp_ns, names, position, velocity, effort) from a JSON JointState or ``foxglove.JointStates``
-    message (a dict). Raises ``ValueError`` naming the missing or malformed field."""
+    message (a dict), recognised by its content (``name`` and ``position`` arrays, or ``joints``),
+    whatever its schema's name; ``acceleration=True`` adds a sixth item, the accelerations
+    (``foxglove.JointState.acceleration``, or a JointState-shaped message's ``acceleration`` array;
+    empty when some joint has none). Raises ``ValueError`` naming the missing or malformed field."""
     if "joints" in message:  # foxglove.JointStates
         stamp = message.get("timestamp") or {}
         joints = message["joints"]
@@ -443,6 +446,8 @@ def decode_json_joint_state(message: dict):
             raise ValueError("each of 'joints' needs 'name' and 'position'") from None
         velocity = [j["velocity"] for j in joints] if all("velocity" in j for j in joints) else []
         effort = [j["effort"] for j in joints] if all("effort" in j for j in joints) else []
+        accelerations = ([j["acceleration"] for j in joints]
+                         if all(j.get("acceleration") is not None for j in joints) else [])
     else:
         if "name" not in message or "position" not in message:
             raise ValueError("expected 'name' and 'position' arrays (sensor_msgs/JointState) or 'joints' "
@@ -450,12 +455,15 @@ def decode_json_joint_state(message: dict):
         stamp = (message.get("header") or {}).get("stamp") or {}
         names, position = message["name"], message["position"]
         velocity, effort = message.get("velocity") or [], message.get("effort") or []
+        accelerations = message.get("acceleration") or []
     if isinstance(stamp, (int, float)):
         stamp_ns = int(stamp)
     else:
         stamp_ns = int(stamp.get("sec", 0)) * 1_000_000_000 + int(stamp.get("nanosec", stamp.get("nsec", 0)))
     try:
-        arrays = [np.asarray(a, np.float64).reshape(-1) for a in (position, velocity, effort)]
+        arrays = [np.asarray(a, np.float64).reshape(-1) for a in (position, velocity, effort)
+                  + ((accelerations,) if acceleration else ())]
     except (TypeError, ValueError):
-        raise ValueError("position/velocity/effort must be arrays of numbers") from None
+        raise ValueError("position/velocity/effort" + ("/acceleration" if acceleration else "")
+                         + " must be arrays of numbers") from None
     return stamp_ns, tuple(str(n) for n in names), *arrays

@@ -73,6 +73,8 @@ class _Rows:
     has_position: np.ndarray  # (N, J) bool
     has_velocity: np.ndarray
     has_effort: np.ndarray
+    acceleration: np.ndarray  # (N, J): foxglove.JointState's acceleration, when the messages give it
+    has_acceleration: np.ndarray
 
     def take(self, index) -> "_Rows":
         return _Rows(*(getattr(self, f)[index] for f in _ROW_FIELDS))
@@ -81,7 +83,8 @@ class _Rows:
         return len(self.time)
 
 
-_ROW_FIELDS = ("time", "log_time", "position", "velocity", "effort", "has_position", "has_velocity", "has_effort")
+_ROW_FIELDS = ("time", "log_time", "position", "velocity", "effort", "has_position", "has_velocity", "has_effort",
+               "acceleration", "has_acceleration")
 
 
 def _concat_rows(parts) -> _Rows:
@@ -106,6 +109,15 @@ class _BatchDecoder:
         self.time_source = time_source
         self.stats = stats
         self._generic: dict[int, Callable] = {}
+        self._protobuf: dict[int, Callable] = {}
+
+    def _protobuf_decoder(self, channel_id):
+        if channel_id not in self._protobuf:
+            from ..protobuf import joint_states_decoder, message_class
+
+            schema = self.schemas[channel_id]
+            self._protobuf[channel_id] = joint_states_decoder(message_class(schema.name, schema.data))
+        return self._protobuf[channel_id]
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -126,7 +138,7 @@ class _BatchDecoder:
     def decode(self, batch: MessageBatch) -> _Rows:
         n = len(batch)
         stamp = np.zeros(n, np.int64)
-        groups = []  # (rows, names, position, velocity, effort)
+        groups = []  # (rows, names, position, velocity, effort, acceleration or None)
         for channel_id in np.unique(batch.channel_id):
             rows = np.flatnonzero(batch.channel_id == channel_id)
             where = f"topic {self.topics[int(channel_id)]}"
@@ -138,7 +150,18 @@ class _BatchDecoder:
                     raise InputError(self.source.path, f"{where}, message at log time {batch.log_time[rows[0]]} ns "
                                      "or after", f"{error}") from None
                 stamp[rows] = decoded.stamp_ns
-                groups += [(rows[g[0]], *g[1:]) for g in decoded.groups]
+                groups += [(rows[g[0]], *g[1:], None) for g in decoded.groups]
+            elif self.kinds[int(channel_id)] == "protobuf":
+                decode = self._protobuf_decoder(int(channel_id))
+                for row in rows:
+                    start = int(batch.offsets[row])
+                    try:
+                        stamp_ns, names, *arrays = decode(batch.buffer[start:start + int(batch.lengths[row])].tobytes())
+                    except ValueError as error:
+                        raise InputError(self.source.path, f"{where}, message at log time {batch.log_time[row]} ns",
+                                         f"not a JointStates message: {error}") from None
+                    stamp[row] = stamp_ns
+                    groups.append((np.array([row]), names, *[a[None, :] if a.size else None for a in arrays]))
             else:
                 for row in rows:
                     start = int(batch.offsets[row])
@@ -147,13 +170,12 @@ class _BatchDecoder:
                         message = json.loads(data)
                         if not isinstance(message, dict):
                             raise ValueError("not a JSON object")
-                        stamp_ns, names, position, velocity, effort = decode_json_joint_state(message)
+                        stamp_ns, names, *arrays = decode_json_joint_state(message, acceleration=True)
                     except ValueError as error:
                         raise InputError(self.source.path, f"{where}, message at log time {batch.log_time[row]} ns",
                                          f"not a JointState: {error}") from None
                     stamp[row] = stamp_ns
-                    groups.append((np.array([row]), names, *[a[None, :] if a.size else None
-                                                               for a in (position, velocity, effort)]))
+                    groups.append((np.array([row]), names, *[a[None, :] if a.size else None for a in arrays]))
         if self.joints is None or self.index is None:  # library use without a model: the first message's joints
             first = min(groups, key=lambda g: g[0].min())
             self.joints = tuple(first[1])
@@ -161,15 +183,16 @@ class _BatchDecoder:
         index = self.index
         J = len(self.joints)
         out = _Rows(np.empty(n, np.int64), batch.log_time, np.full((n, J), np.nan), np.full((n, J), np.nan),
-                    np.full((n, J), np.nan), np.zeros((n, J), bool), np.zeros((n, J), bool), np.zeros((n, J), bool))
-        for rows, names, position, velocity, effort in groups:
+                    np.full((n, J), np.nan), np.zeros((n, J), bool), np.zeros((n, J), bool), np.zeros((n, J), bool),
+                    np.full((n, J), np.nan), np.zeros((n, J), bool))
+        for rows, names, position, velocity, effort, acceleration in groups:
             where = (f"topic {self.topics[int(batch.channel_id[rows[0]])]}, "
                      f"message at log time {batch.log_time[rows[0]]} ns")
             self.stats.names_seen.update(names)
             if len(set(names)) != len(names):
                 raise InputError(self.source.path, where, f"names a joint twice ({', '.join(names)})")
             for label, values, required in (("position", position, True), ("velocity", velocity, False),
-                                            ("effort", effort, False)):
+                                            ("effort", effort, False), ("acceleration", acceleration, False)):
                 count = 0 if values is None else values.shape[1]
                 if (count or required) and count != len(names):
                     raise InputError(self.source.path, where, f"has {len(names)} names but {count} {label} values "
@@ -200,6 +223,15 @@ class _BatchDecoder:
             if effort is not None:
                 out.effort[target] = effort[:, keep]
                 out.has_effort[target] = True
+            if acceleration is not None:
+                values = acceleration[:, keep]
+                if not np.all(np.isfinite(values)):
+                    bad = np.argwhere(~np.isfinite(values))[0]
+                    raise InputError(self.source.path, f"message at log time {batch.log_time[rows[bad[0]]]} ns, joint "
+                                     f"'{names[np.flatnonzero(keep)[bad[1]]]}'", f"expected a finite acceleration, got "
+                                     f"{values[tuple(bad)]} (leave it out to have it derived)")
+                out.acceleration[target] = values
+                out.has_acceleration[target] = True
         zero = stamp == 0
         if self.time_source == "log":
             out.time[:] = batch.log_time
@@ -306,12 +338,13 @@ class _Merger:
             duplicate[1:] = ((rows.time[1:] == rows.time[:-1]) & (signature[1:] == signature[:-1])
                              & np.all(same(rows.position[1:], rows.position[:-1]), axis=1)
                              & np.all(same(rows.velocity[1:], rows.velocity[:-1]), axis=1)
-                             & np.all(same(rows.effort[1:], rows.effort[:-1]), axis=1))
+                             & np.all(same(rows.effort[1:], rows.effort[:-1]), axis=1)
+                             & np.all(same(rows.acceleration[1:], rows.acceleration[:-1]), axis=1))
         self.stats.duplicates += int(duplicate.sum())
         rows = rows.take(~duplicate)
         starts = _group_starts(rows.time)
         merged = []
-        for name in ("position", "velocity", "effort"):
+        for name in ("position", "velocity", "effort", "acceleration"):
             values = getattr(rows, name)
             high, low = np.fmax.reduceat(values, starts, axis=0), np.fmin.reduceat(values, starts, axis=0)
             conflict = high != low  # NaN compares unequal only where some message gave a value... see below
@@ -323,11 +356,12 @@ class _Merger:
                                  "same time stamp; if the stamps are not unique, try --time-source log")
             merged.append(high)
         has = [np.logical_or.reduceat(getattr(rows, f), starts, axis=0)
-               for f in ("has_position", "has_velocity", "has_effort")]
+               for f in ("has_position", "has_velocity", "has_effort", "has_acceleration")]
         time = rows.time[starts]
         complete = np.all(has[0][:, self.required], axis=1)
         self.stats.incomplete += int((~complete).sum())
-        out = _Rows(time, rows.log_time[starts], *merged, *has)
+        out = _Rows(time, rows.log_time[starts], merged[0], merged[1], merged[2], has[0], has[1], has[2], merged[3],
+                    has[3])
         return out.take(complete)
 
 
@@ -356,17 +390,18 @@ def read_mcap_chunks(path, *, joint_names: Sequence[str] | None = None, hold: Se
     decoder = _BatchDecoder(source, channels, wanted, time_source, stats)
     merger = None
     t0 = None
-    use_velocity = use_effort = None
+    use_velocity = use_effort = use_acceleration = None
     buffered: list[_Rows] = []
     buffered_samples = 0
     metadata = {"read_stats": stats, "topics": topic_names}
 
     def to_trajectory(rows: _Rows) -> Trajectory:
-        nonlocal t0, use_velocity, use_effort
+        nonlocal t0, use_velocity, use_effort, use_acceleration
         if t0 is None:
             t0 = int(rows.time[0])
             use_velocity = bool(np.all(rows.has_velocity))
             use_effort = bool(np.all(rows.has_effort))
+            use_acceleration = bool(np.all(rows.has_acceleration))
         velocity = None
         if use_velocity:
             if not np.all(rows.has_velocity):
@@ -377,9 +412,17 @@ def read_mcap_chunks(path, *, joint_names: Sequence[str] | None = None, hold: Se
         effort = None
         if use_effort:
             effort = np.where(rows.has_effort, rows.effort, np.nan)
+        acceleration = None
+        if use_acceleration:  # given in the messages (foxglove.JointState.acceleration): used, not derived
+            if not np.all(rows.has_acceleration):
+                bad = int(np.flatnonzero(~np.all(rows.has_acceleration, axis=1))[0])
+                raise InputError(source.path, f"time stamp {rows.time[bad]} ns", "has no acceleration for some "
+                                 "joint, but the samples before it had accelerations (expected them throughout, or "
+                                 "never)")
+            acceleration = rows.acceleration
         return Trajectory(time=(rows.time - t0) / 1e9, joint_names=decoder.joint_names, position=rows.position,
-                          velocity=velocity, effort=effort, time_ns=rows.time.copy(), source=source.path,
-                          metadata=metadata)
+                          velocity=velocity, acceleration=acceleration, effort=effort, time_ns=rows.time.copy(),
+                          source=source.path, metadata=metadata)
 
     def settled(rows):
         nonlocal buffered_samples
