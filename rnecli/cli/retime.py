@@ -14,7 +14,8 @@ from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_opt
 @click.argument("robot", type=click.Path(dir_okay=False))
 @click.argument("path", type=click.Path(dir_okay=False))
 @output_option("Trajectory file (time, position/…, velocity/…, acceleration/… per joint); its extension chooses "
-               "the format (.csv, or .mcap: JointState messages with effort = the torques the motion needs). "
+               "the format (.csv, .parquet, .feather, or .mcap: JointState messages with effort = the torques the "
+               "motion needs, and the robot on /tf). "
                "'-' writes CSV to standard output.")
 @retime_limit_options()
 @torque_model_options(path=True)

@@ -17,7 +17,8 @@ from .retime import print_retime_summary
 @click.command()
 @click.argument("robot", type=click.Path(dir_okay=False))
 @click.argument("trajectory", type=click.Path(dir_okay=False))
-@output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output.")
+@output_option("Result file; its extension chooses the format (.csv, .mcap, .parquet, or .feather/.arrow: Arrow "
+               "IPC). '-' writes CSV to standard output.")
 @torque_model_options()
 @quiet_option("Print nothing on success.")
 @mcap_options()
@@ -39,9 +40,11 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     joint name. Missing velocities/accelerations are derived (--derive).
 
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
-    sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON); joints are
-    matched by name in every message. An .mcap OUTPUT holds plain JointState messages
-    (effort = computed torques) that Foxglove, PlotJuggler and `ros2 bag play` open as they are;
+    sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON or protobuf,
+    accelerations used when given); joints are matched by name in every message. TRAJECTORY and
+    OUTPUT may be Parquet or Feather (.parquet, .feather, .arrow) too, with the CSV's columns.
+    An .mcap OUTPUT holds plain JointState messages (effort = computed torques) that Foxglove,
+    PlotJuggler and `ros2 bag play` open as they are;
     for a URDF robot also /tf, /tf_static and /robot_description, so that Foxglove's 3D panel
     draws the robot moving from the output alone (--no-tf: not).
 
