@@ -44,7 +44,7 @@ def foxglove_descriptor_set():
     joint = descriptor_pb2.FileDescriptorProto(name="foxglove/JointState.proto", package="foxglove", syntax="proto3")
     message = joint.message_type.add(name="JointState")
     message.field.add(name="name", number=1, type=F.TYPE_STRING, label=F.LABEL_OPTIONAL)
-    for k, name in enumerate(("position", "velocity", "effort", "acceleration")):
+    for k, name in enumerate(("position", "velocity", "acceleration", "effort")):  # the SDK's field numbers
         message.field.add(name=name, number=2 + k, type=F.TYPE_DOUBLE, label=F.LABEL_OPTIONAL,
                           oneof_index=k, proto3_optional=True)
         message.oneof_decl.add(name=f"_{name}")
@@ -185,7 +185,7 @@ def test_refused_topics_each_say_why(tmp_path):
                 "/log (acme/Log, json encoding: its JSON schema has neither 'name' and 'position' arrays nor 'joints')",
                 "/notes (no schema, json encoding: its messages have neither",
                 "/clock (google.protobuf.Timestamp, protobuf encoding: message google.protobuf.Timestamp has no "
-                "repeated message field 'joints')",
+                "repeated message field 'joints' (nor repeated 'name' and 'position'))",
                 "/old (std_msgs/String, ros1 encoding: ros1 encoding (rnecli reads cdr, json and protobuf))"]
     from rnecli.errors import InputError
 
@@ -197,3 +197,40 @@ def test_refused_topics_each_say_why(tmp_path):
         assert part in message, (part, message)
     assert_one_line_input_error(lambda: list(read_trajectory_chunks(path, joint_names=JOINTS, topics=["/clock"])),
                                 str(path), "has no repeated message field 'joints'")
+
+
+def test_array_shaped_protobuf_joint_state(tmp_path):
+    """A protobuf message shaped as sensor_msgs/JointState (repeated name, position, velocity), any
+    name: read by content, the same samples as the JSON JointState."""
+    pytest.importorskip("google.protobuf")
+    from google.protobuf import descriptor_pb2, timestamp_pb2
+
+    from rnecli.io.protobuf import message_class
+
+    F = descriptor_pb2.FieldDescriptorProto
+    timestamp = descriptor_pb2.FileDescriptorProto()
+    timestamp_pb2.DESCRIPTOR.CopyToProto(timestamp)
+    proto = descriptor_pb2.FileDescriptorProto(name="acme/Arm.proto", package="acme", syntax="proto3",
+                                               dependency=["google/protobuf/timestamp.proto"])
+    message = proto.message_type.add(name="ArmState")
+    message.field.add(name="timestamp", number=1, type=F.TYPE_MESSAGE, label=F.LABEL_OPTIONAL,
+                      type_name=".google.protobuf.Timestamp")
+    message.field.add(name="name", number=2, type=F.TYPE_STRING, label=F.LABEL_REPEATED)
+    for k, name in enumerate(("position", "velocity", "effort")):
+        message.field.add(name=name, number=3 + k, type=F.TYPE_DOUBLE, label=F.LABEL_REPEATED)
+    data = descriptor_pb2.FileDescriptorSet(file=[timestamp, proto]).SerializeToString()
+    cls = message_class("acme.ArmState", data)
+    stamps, q, qd, _ = motion()
+    payloads = []
+    for k, stamp in enumerate(stamps):
+        m = cls()
+        m.timestamp.seconds, m.timestamp.nanos = divmod(int(stamp), 10**9)
+        m.name.extend(JOINTS)
+        m.position.extend(q[k])
+        m.velocity.extend(qd[k])
+        payloads.append((stamp, m.SerializeToString()))
+    path = tmp_path / "arm.mcap"
+    write_mcap(path, [("/arm", "acme.ArmState", "protobuf", data, "protobuf", payloads)])
+    whole = concatenate(list(read_trajectory_chunks(path, joint_names=JOINTS)))
+    assert np.array_equal(whole.position, q) and np.array_equal(whole.velocity, qd)
+    assert whole.effort is None and whole.acceleration is None and np.array_equal(whole.time_ns, stamps)
