@@ -35,7 +35,8 @@ def robot_description(robot_path) -> str | None:
     """The URDF text of a robot file, for ``/robot_description`` (None for other descriptions)."""
     if robot_path is None or Path(str(robot_path)).suffix.lower() != ".urdf":
         return None
-    return Path(str(robot_path)).read_text(encoding="utf-8")
+    # The text as it is, byte for byte (no newline translation): what a viewer loads is the user's file.
+    return Path(str(robot_path)).read_bytes().decode("utf-8")
 
 
 def urdf_parents(text: str) -> dict[str, str]:
