@@ -226,31 +226,43 @@ class McapResultWriter:
 
     def _with_tf(self, main, chunk, time_ns):
         """The chunk's records with its /tf records interleaved, each right after its sample's
-        messages (so the file stays in log-time order), in one vectorised insertion."""
+        messages (so the file stays in log-time order): the record bytes are joined in one
+        concatenation of slices, the offsets merged with searchsorted (both lists are sorted)."""
         records, channel, times, offsets = main
         rows, tf = self._tf_records(chunk, time_ns)
         if tf is None:
             return main
         tf_records, tf_offsets = tf
         n, m = len(time_ns), len(rows)
-        # Where each sample's messages end in the chunk's records (K per sample): there its /tf record goes.
-        sample_of_record = np.repeat(np.arange(n), len(offsets) // n)
-        record_ends = np.append(offsets[1:], len(records))
-        sample_end = np.zeros(n, np.int64)
-        np.maximum.at(sample_end, sample_of_record, record_ends)
-        insert_at = sample_end[rows]  # byte position in the main records
-        sizes = np.diff(np.append(tf_offsets, len(tf_records)))
-        merged = np.insert(records, np.repeat(insert_at, sizes), tf_records)
+        K = len(offsets) // n  # records per sample, sample-major
+        # Where each sample's messages end in the chunk's records: there its /tf record goes.
+        sample_end = np.append(offsets[K::K], len(records))
+        insert_at = sample_end[rows]
+        tf_ends = np.append(tf_offsets[1:], len(tf_records))
+        cuts = np.concatenate([[0], insert_at, [len(records)]])
+        parts = []
+        for k in range(m):  # one slice of each per /tf message (a memcpy each), not per byte or sample
+            parts.append(records[cuts[k]:cuts[k + 1]])
+            parts.append(tf_records[tf_offsets[k]:tf_ends[k]])
+        parts.append(records[cuts[m]:])
+        merged = np.concatenate(parts)
         # New offsets: a main record moves by the /tf bytes inserted before it; /tf record k starts
-        # at its insertion point plus the /tf bytes (earlier ones and main ones) before it.
+        # at its insertion point plus the /tf bytes before it.
+        sizes = tf_ends - tf_offsets
         shift = np.concatenate([[0], np.cumsum(sizes)])
         main_offsets = offsets + shift[np.searchsorted(insert_at, offsets, side="right")]
         tf_at = insert_at + shift[:-1]
-        all_offsets = np.concatenate([main_offsets, tf_at])
-        order = np.argsort(all_offsets, kind="stable")
-        all_channel = np.concatenate([channel, np.full(m, self._channels["tf"], np.int64)])
-        all_times = np.concatenate([times, np.asarray(time_ns, np.int64)[rows]])
-        return merged, all_channel[order], all_times[order], all_offsets[order]
+        total = len(offsets) + m
+        is_tf = np.zeros(total, bool)
+        is_tf[np.searchsorted(main_offsets, tf_at) + np.arange(m)] = True
+
+        def merge(main_values, tf_values):
+            out = np.empty(total, np.int64)
+            out[~is_tf] = main_values
+            out[is_tf] = tf_values
+            return out
+        return (merged, merge(channel, np.full(m, self._channels["tf"], np.int64)),
+                merge(times, np.asarray(time_ns, np.int64)[rows]), merge(main_offsets, tf_at))
 
     def write(self, chunk) -> None:
         time_ns = chunk.get("time_ns")
