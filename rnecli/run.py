@@ -134,6 +134,10 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     t0 = t_end = None
     info = None
     writer = None
+    # A batch passes the link-pose choices with the writer's options (its one channel for format options).
+    writer_options = dict(writer_options or {})
+    tf = writer_options.pop("tf", tf)
+    tf_max_rate = writer_options.pop("tf_max_rate", tf_max_rate)
     tree = output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
     sampler = TfSampler(tree) if tree is not None else None
     try:

@@ -238,3 +238,25 @@ def test_quaternions_of_every_kind_of_rotation():
     q = rotation_to_quaternion(R)
     assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-15 * 4 and np.all(q[:, 3] >= 0)
     assert np.abs(quaternion_to_rotation(q) - R).max() < 1e-14
+
+
+def test_batch_mcap_results_carry_the_robot_unless_no_tf(tmp_path):
+    from mcap.reader import make_reader
+
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    (folder / "a.csv").write_bytes((SAMPLE_DATA / "arm7_trajectory.csv").read_bytes())
+
+    def counts(results):
+        with open(results / "a.mcap", "rb") as handle:
+            summary = make_reader(handle).get_summary()
+        return {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+
+    assert run("batch", ARM, folder, "-d", tmp_path / "r1", "--output-format", "mcap", "-j", "1", "-q",
+               "--tf-max-rate", "10").exit_code == 0
+    assert counts(tmp_path / "r1")["/tf"] == 51  # 5 s at 10 Hz, both ends
+    assert run("batch", ARM, folder, "-d", tmp_path / "r2", "--output-format", "mcap", "-j", "1", "-q",
+               "--no-tf").exit_code == 0
+    assert set(counts(tmp_path / "r2")) == {"/rnecli/joint_states"}
+    result = run("batch", ARM, folder, "-d", tmp_path / "r3", "--no-tf", "-q")
+    assert result.exit_code == 2 and "applies to MCAP results" in result.output

@@ -8,7 +8,8 @@ import click
 from .. import defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, mcap_options, quiet_option,
+from .options import (Analysis, McapInput, McapOutput, McapViewer, TorqueModel, analysis_options, mcap_options,
+                      flag, mcap_viewer_options, quiet_option,
                       torque_model_options)
 
 
@@ -30,6 +31,7 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
 @torque_model_options()
 @analysis_options(batch=True)
 @mcap_options(batch=True)
+@mcap_viewer_options(batch=True)
 @quiet_option("Print only failures (and no progress).")
 @click.pass_context
 def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_existing, quiet,
@@ -86,6 +88,11 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
         if extension != ".mcap":
             raise click.BadParameter("applies to MCAP results (--output-format mcap)", param_hint="--output-topic")
         writer_options["output_topic"] = mcap_out.output_topic
+    viewer = McapViewer.from_params(ctx)
+    for name in viewer.changed:
+        if extension != ".mcap":
+            raise click.BadParameter("applies to MCAP results (--output-format mcap)", param_hint=flag(name))
+        writer_options[name] = getattr(viewer, name)  # run_torques takes the link-pose choices from here
     job = batch_lib.BatchJob(robot=robot, params=model_options.params, options=options, output_dir=output_dir,
                              extension=extension, read_options={".mcap": mcap_read} if mcap_read else {},
                              writer_options=writer_options, analysis=analysis.settings())

@@ -567,17 +567,22 @@ def parse_start_time(text: str) -> int:
                              f"since the epoch (e.g. 1765875600.25), got {text!r}", param_hint="--start-time")
 
 
-def mcap_viewer_options() -> Decorator:
-    """--tf/--no-tf, --tf-max-rate, --start-time (:class:`McapViewer`)."""
-    return options(
-        click.option("--tf/--no-tf", "tf", default=None,
+def mcap_viewer_options(*, batch: bool = False) -> Decorator:
+    """--tf/--no-tf, --tf-max-rate, --start-time (:class:`McapViewer`). ``batch``: the first two
+    (each input keeps its own time)."""
+    tf = click.option("--tf/--no-tf", "tf", default=None,
                      help="MCAP output: also write the robot's link poses (rnecli's forward kinematics) on /tf, the "
                           "fixed joints' on /tf_static and the URDF on /robot_description, so that Foxglove's 3D "
                           "panel shows the robot moving and the wrench frames attach [default: for URDF robots; "
-                          "--tf with a DH robot writes its frames only]."),
-        click.option("--tf-max-rate", type=_POSITIVE, default=defaults.TF_MAX_RATE, show_default=True, metavar="HZ",
-                     help="MCAP output: /tf messages per second of trajectory time at most (the first sample of "
-                          "each 1/HZ slot), as --rerun-max-rate for the Rerun recording."),
+                          "--tf with a DH robot writes its frames only].")
+    max_rate = click.option("--tf-max-rate", type=_POSITIVE, default=defaults.TF_MAX_RATE, show_default=True,
+                            metavar="HZ",
+                            help="MCAP output: /tf messages per second of trajectory time at most (the first sample "
+                                 "of each 1/HZ slot), as --rerun-max-rate for the Rerun recording.")
+    if batch:
+        return options(tf, max_rate)
+    return options(
+        tf, max_rate,
         click.option("--start-time", metavar="TIME",
                      help="MCAP output from a CSV/Parquet trajectory: the log time of its time 0, ISO 8601 "
                           "(2026-12-16T09:00:00Z; no zone = UTC) or seconds since the epoch [default: "
