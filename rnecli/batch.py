@@ -73,6 +73,11 @@ def _has_magic(pattern: str) -> bool:
     return any(c in pattern for c in "*?[")
 
 
+def _suffix_list() -> str:
+    """'.csv, .mcap, … or .arrow', for messages."""
+    return f"{', '.join(BATCH_SUFFIXES[:-1])} or {BATCH_SUFFIXES[-1]}"
+
+
 def _is_batch_file(name: str) -> bool:
     return not name.startswith(".") and name.lower().endswith(BATCH_SUFFIXES)
 
@@ -133,11 +138,11 @@ def expand_inputs(inputs: Iterable[str]) -> list[str]:
                     add(candidate, os.path.realpath(candidate))
                     matched_any = True
         if not matched_any:
-            what = (f"pattern matches no {' or '.join(BATCH_SUFFIXES)} file" if _has_magic(item)
+            what = (f"pattern matches no {_suffix_list()} file" if _has_magic(item)
                     else "no such file or folder")
             raise InputError(item, None, what)
     if not found:
-        raise InputError(None, "INPUTS", f"no {' or '.join(BATCH_SUFFIXES)} files found")
+        raise InputError(None, "INPUTS", f"no {_suffix_list()} files found")
     return found
 
 
