@@ -260,3 +260,37 @@ def test_batch_mcap_results_carry_the_robot_unless_no_tf(tmp_path):
     assert set(counts(tmp_path / "r2")) == {"/rnecli/joint_states"}
     result = run("batch", ARM, folder, "-d", tmp_path / "r3", "--no-tf", "-q")
     assert result.exit_code == 2 and "applies to MCAP results" in result.output
+
+
+def test_copy_input_leaves_out_the_inputs_own_robot_topics(tmp_path):
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from rnecli.io.jointstate import JOINT_STATE, JOINT_STATE_MSGDEF, encode_joint_states
+    from rnecli.io.tf import STRING, STRING_MSGDEF, encode_string
+
+    joints = [f"arm7_joint{i}" for i in range(1, 8)]
+    stamps = 1_700_000_000_000_000_000 + np.arange(200) * 2_000_000
+    q = 0.3 * np.sin(np.arange(200)[:, None] * 0.01 + np.arange(7)[None, :])
+    path = tmp_path / "in.mcap"
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="ros2", library="test")
+        js = writer.register_channel("/joint_states", "cdr", writer.register_schema(JOINT_STATE, "ros2msg",
+                                                                                    JOINT_STATE_MSGDEF.encode()))
+        text = writer.register_schema(STRING, "ros2msg", STRING_MSGDEF.encode())
+        description = writer.register_channel("/robot_description", "cdr", text)
+        chatter = writer.register_channel("/chatter", "cdr", text)
+        writer.add_message(description, int(stamps[0]), encode_string("<robot name='old'/>"), int(stamps[0]))
+        for k, payload in enumerate(encode_joint_states(stamps, joints, q)):
+            writer.add_message(js, int(stamps[k]), payload.tobytes(), int(stamps[k]), k)
+            writer.add_message(chatter, int(stamps[k]), encode_string("hi"), int(stamps[k]), k)
+        writer.finish()
+    out = tmp_path / "out.mcap"
+    assert run("torques", ARM, path, "-o", out, "-q", "--copy-input").exit_code == 0
+    messages = decoded(out, ["/robot_description", "/chatter", "/joint_states"])
+    assert [m.data for _, m in messages["/robot_description"]] == [ARM.read_text(encoding="utf-8")]
+    assert len(messages["/chatter"]) == 200 and len(messages["/joint_states"]) == 200
+    with open(out, "rb") as handle:
+        summary = make_reader(handle).get_summary()
+    assert sorted(c.topic for c in summary.channels.values()).count("/robot_description") == 1
