@@ -50,3 +50,6 @@ BATCH_OUTPUT_FORMAT = "csv"
 # ----- Rerun recordings -----
 RERUN_MAX_RATE = 100.0  # Hz of trajectory time, for poses and wrench arrows
 RERUN_DECIMATE = 1  # every N-th sample of the time series
+
+# ----- CSV exports of other tools -----
+TIME_UNITS = ("s", "ms", "us", "ns")  # --time-unit choices (rnecli.io.csv_dialects.TIME_UNITS: their scales)

@@ -241,7 +241,9 @@ def test_missing_and_unknown_robot_files(tmp_path):
         load_robot(tmp_path / "nothing.urdf")
     with pytest.raises(InputError, match=r"unknown robot file type '\.sdf'"):
         load_robot(write(tmp_path, "r.sdf", "<sdf/>"))
-    with pytest.raises(InputError, match=r"'\.xacro' \(expected \.urdf, \.xml or a DH \.toml\): expand it first"):
+    # Issue 14 made .xacro a robot file (expanded, see tests/test_xacro.py): an unusable one is refused
+    # naming the .xacro, not a temporary expansion.
+    with pytest.raises(InputError, match=r"r\.urdf\.xacro \(expanded by xacro\): not a valid URDF"):
         load_robot(write(tmp_path, "r.urdf.xacro", "<robot/>"))
 
 

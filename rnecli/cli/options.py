@@ -499,3 +499,85 @@ def performance_options() -> Decorator:
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
     )
+
+
+# ----- where the robot comes from, and how a log's names and times read ---------------------------
+
+
+@dataclass(frozen=True)
+class RobotSource(OptionGroup):
+    """Where the robot description comes from: a file (``.urdf``, ``.toml``, ``.xacro`` expanded
+    with ``xacro_args``), or the trajectory bag's ``/robot_description`` when ROBOT is omitted;
+    ``package_paths`` resolve ``package://`` and ``$(find pkg)``."""
+
+    xacro_args: tuple[str, ...] = ()
+    package_paths: tuple[str, ...] = ()
+    changed: tuple[str, ...] = ()
+
+    def open(self, robot, trajectory):
+        """The robot as a file (:class:`~rnecli.loaders.xacro.RobotFile`; close it after the run):
+        ``robot`` itself, its xacro expansion, or (``robot`` None) the bag's description."""
+        from pathlib import Path
+
+        from ..loaders.xacro import RobotFile, bag_robot, parse_xacro_args, xacro_robot
+
+        if robot is None:
+            if self.xacro_args:
+                raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
+            return bag_robot(trajectory)
+        if str(robot).lower().endswith(".xacro"):
+            return xacro_robot(robot, parse_xacro_args(self.xacro_args), self.package_paths)
+        if self.xacro_args:
+            raise click.BadParameter(f"needs a .xacro ROBOT (got {robot})", param_hint="--xacro-arg")
+        return RobotFile(path=Path(str(robot)), label=str(robot))
+
+
+def robot_source_options() -> Decorator:
+    """--xacro-arg, --package-path (:class:`RobotSource`)."""
+    return options(
+        click.option("--xacro-arg", "xacro_args", multiple=True, metavar="NAME:=VALUE",
+                     help="An argument of a .xacro ROBOT (as `xacro robot.urdf.xacro NAME:=VALUE`). Repeatable."),
+        click.option("--package-path", "package_paths", multiple=True, metavar="DIR",
+                     type=click.Path(file_okay=False),
+                     help="Where ROS packages are, for package:// meshes and xacro's $(find pkg): DIR/<pkg>, DIR "
+                          "itself, or DIR/share/<pkg>; looked in before ROS_PACKAGE_PATH and AMENT_PREFIX_PATH. "
+                          "Repeatable."),
+    )
+
+
+@dataclass(frozen=True)
+class LogReading(OptionGroup):
+    """How a trajectory's names and times are read: ``joint_maps`` (``--map``: FILE_NAME=MODEL_NAME or
+    a TOML file) for any format, ``time_unit`` for a CSV's time column."""
+
+    joint_maps: tuple[str, ...] = ()
+    time_unit: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def reader_options(self, trajectory) -> dict:
+        """The reader's keyword options (``joint_map``, ``time_unit``); --time-unit on a message log
+        (whose stamps are nanoseconds) is a usage error."""
+        from ..io import is_message_log
+        from ..io.csv_dialects import parse_joint_map
+
+        out: dict = {}
+        if self.joint_maps:
+            out["joint_map"] = parse_joint_map(self.joint_maps)
+        if self.time_unit is not None:
+            if is_message_log(trajectory):
+                raise click.BadParameter("only applies to CSV trajectories (bag and MCAP stamps are nanoseconds)",
+                                         param_hint="--time-unit")
+            out["time_unit"] = self.time_unit
+        return out
+
+
+def log_reading_options() -> Decorator:
+    """--map, --time-unit (:class:`LogReading`)."""
+    return options(
+        click.option("--map", "joint_maps", multiple=True, metavar="FILE_NAME=MODEL_NAME|FILE.toml",
+                     help="The trajectory names a joint FILE_NAME, the robot MODEL_NAME (any format). Repeatable; "
+                          "or a TOML file of FILE_NAME = \"MODEL_NAME\" lines."),
+        click.option("--time-unit", type=click.Choice(defaults.TIME_UNITS), default=None,
+                     help="CSV trajectories: the unit of the time column [default: a unit the header or a units "
+                          "row names, else s; an implausible time step is a warning]."),
+    )

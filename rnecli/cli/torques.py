@@ -8,19 +8,22 @@ import click
 
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, warn_model
-from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
-                      analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
-                      rerun_options, retime_limit_options, torque_model_options)
+from .options import (Analysis, LogReading, McapInput, McapOutput, Performance, RetimeLimits, Rerun, RobotSource,
+                      TorqueModel, ViewerError, analysis_options, flag, log_reading_options, mcap_options,
+                      output_option, performance_options, quiet_option, rerun_options, retime_limit_options,
+                      robot_source_options, torque_model_options)
 from .retime import print_retime_summary
 
 
 @click.command()
-@click.argument("robot", type=click.Path(dir_okay=False))
-@click.argument("trajectory", type=click.Path(dir_okay=False))
+@click.argument("robot", type=click.Path())
+@click.argument("trajectory", type=click.Path(), required=False)
 @output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output.")
 @torque_model_options()
 @quiet_option("Print nothing on success.")
 @mcap_options()
+@log_reading_options()
+@robot_source_options()
 @click.option("--retime", is_flag=True,
               help="TRAJECTORY is a path of waypoints (positions only, any time column ignored): first make it "
                    "the time-optimal trajectory under the limits (as `rnecli retime`), then compute its torques.")
@@ -39,8 +42,17 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
 
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
     sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON); joints are
-    matched by name in every message. An .mcap OUTPUT holds plain JointState messages
+    matched by name in every message. Or a ROS bag: a rosbag2 folder (or its metadata.yaml; MCAP
+    or sqlite3 storage, split files read in order as one stream), a .db3, or a ROS 1 .bag; the
+    MCAP options (--topic, --time-source, ...) apply to bags too. An .mcap OUTPUT holds plain JointState messages
     (effort = computed torques) that Foxglove, PlotJuggler and `ros2 bag play` open as they are.
+
+    ROBOT may also be a .xacro (expanded with --xacro-arg NAME:=VALUE), and may be omitted when
+    TRAJECTORY is a bag or MCAP file carrying /robot_description (std_msgs/msg/String): the
+    robot is then the bag's, and the run says so ("robot: /robot_description of BAG").
+    CSV exports of other tools are read too: PlotJuggler's '__time' and
+    '/joint_states/<joint>/position', a 'Time' column, a units row under the header, time in
+    ms/us/ns (--time-unit); --map FILE_NAME=MODEL_NAME renames a log's joints to the robot's.
 
     With --retime, TRAJECTORY is a path of waypoints: it is first made the time-optimal
     trajectory under the robot's limits (see `rnecli retime --help`), then its torques are computed.
@@ -58,6 +70,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
       rnecli torques arm.urdf motion.csv -o torques.csv --wrench tool0 0 0 -20 0 0 0
       rnecli torques arm.urdf bag.mcap -o torques.mcap --topic /joint_states --copy-input
       rnecli torques arm.urdf bag.mcap -o torques.csv --absolute-time
+      rnecli torques arm.urdf.xacro rosbag2_2024_05_01/ -o torques.mcap --xacro-arg prefix:=left_
+      rnecli torques recording_with_robot_description/ -o torques.csv      # the bag's own robot
+      rnecli torques arm.urdf plotjuggler_export.csv -o torques.csv --map shoulder=arm_joint1
       rnecli torques arm.urdf path.csv --retime --acceleration-limit 10 -o torques.csv
       rnecli torques arm.urdf motion.csv -o out.csv --fail-on-limit --effort-margin 0.9 --report r.json
       rnecli torques arm.urdf log.csv -o out.csv --components --fit-friction friction.toml
@@ -74,6 +89,14 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     from ..run import retime_path, retimed_options, run_torques
     from ..session import DegreesHint, TorqueAnalysis
 
+    if trajectory is None:  # one argument: the trajectory, a bag carrying its robot
+        robot, trajectory = None, robot
+    robot_file = ctx.with_resource(RobotSource.from_params(ctx).open(robot, trajectory))
+    if robot is None or str(robot_file.path) != str(robot):
+        if not quiet:
+            click.echo(f"rnecli: robot: {robot_file.label}", err=True)
+        robot = str(robot_file.path)
+    log_reading = LogReading.from_params(ctx)
     model_options, limits = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx)
     mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
@@ -85,6 +108,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
+    read_options.update(log_reading.reader_options(trajectory))
     options = dataclasses.replace(options, threads=performance.threads)
     read_options.setdefault("chunk_rows", performance.chunk_size)
     if output == "-" or output.lower().endswith(".csv"):
@@ -151,18 +175,20 @@ def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output)
     """The reader's and the writer's options for this trajectory and output. An MCAP-only option
     on a CSV run would be silently ignored: it is a usage error instead (unless given with its
     default value, which changes nothing)."""
-    mcap_input = str(trajectory).lower().endswith(".mcap")
+    from ..io import is_message_log
+
+    mcap_input = is_message_log(trajectory)  # MCAP, or a bag: the same reader options
     mcap_output = str(output).lower().endswith(".mcap")
     read_options: dict = {}
     writer_options: dict = {}
-    if mcap_out.copy_input and not (mcap_input and mcap_output):
+    if mcap_out.copy_input and not (str(trajectory).lower().endswith(".mcap") and mcap_output):
         raise click.BadParameter("needs an .mcap trajectory and an .mcap output", param_hint="--copy-input")
     if mcap_input:
         read_options.update(mcap_in.reader_options())
     else:
         for name in McapInput.READER_FIELDS:
             if name in mcap_in.changed:
-                raise click.BadParameter("only applies to .mcap trajectories", param_hint=flag(name))
+                raise click.BadParameter("only applies to .mcap and bag trajectories", param_hint=flag(name))
     if mcap_in.absolute_time and not (mcap_input and not mcap_output):
         raise click.BadParameter("only applies to CSV output from an .mcap trajectory (a CSV trajectory's "
                                  "time is kept as it is; MCAP output keeps the stamps)", param_hint="--absolute-time")

@@ -12,16 +12,38 @@ from typing import Iterator
 from ..errors import InputError
 from ..trajectory import Trajectory
 
-TRAJECTORY_FORMATS = (".csv", ".mcap")
+TRAJECTORY_FORMATS = (".csv", ".mcap", ".db3", ".bag")
 RESULT_FORMATS = (".csv", ".mcap")
+#: What :func:`trajectory_format` calls a rosbag2 folder (or its metadata.yaml).
+ROSBAG2 = "rosbag2"
+#: Trajectory formats that are logs of messages (topics, stamps): the MCAP reader's options apply.
+MESSAGE_LOG_FORMATS = (".mcap", ".db3", ".bag", ROSBAG2)
 
 
 def trajectory_format(path) -> str:
-    suffix = Path(str(path)).suffix.lower()
+    """The trajectory format of ``path``: its extension (:data:`TRAJECTORY_FORMATS`), or
+    :data:`ROSBAG2` for a rosbag2 folder or its ``metadata.yaml``."""
+    p = Path(str(path))
+    if p.is_dir() or p.name == "metadata.yaml":
+        from .rosbag import bag_kind, open_bag
+
+        if bag_kind(p) is None:
+            open_bag(p)  # raises the error that says what was found and what to do
+        return ROSBAG2
+    suffix = p.suffix.lower()
     if suffix not in TRAJECTORY_FORMATS:
         raise InputError(str(path), None, f"unknown trajectory file type '{suffix}' "
-                         f"(expected {', '.join(TRAJECTORY_FORMATS)})")
+                         f"(expected {', '.join(TRAJECTORY_FORMATS)}, or a rosbag2 folder)")
     return suffix
+
+
+def is_message_log(path) -> bool:
+    """Whether ``path`` names a log of messages (MCAP, a bag) rather than a table (CSV), by its name
+    and, for a folder, by its ``metadata.yaml``; no file is read."""
+    p = Path(str(path))
+    if p.is_dir() or p.name == "metadata.yaml":
+        return True
+    return p.suffix.lower() in MESSAGE_LOG_FORMATS
 
 
 def result_format(path) -> str:
@@ -41,14 +63,75 @@ def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None,
     ``joint_names``: the joints wanted, e.g. the model's (CSV: other joints' columns are skipped
     unread; MCAP: matched by name in every message); ``hold``: those held at a default position
     (for per-message formats; CSV needs no hint); ``options`` go to the format's reader (CSV:
-    ``chunk_rows``; MCAP: ``topics``, ``time_source``, ``salvage``, ``reorder_window``, ``chunk_rows``)."""
-    if not Path(str(path)).is_file():
+    ``chunk_rows``, ``time_unit``; MCAP and bags: ``topics``, ``time_source``, ``salvage``,
+    ``reorder_window``, ``chunk_rows``). ``joint_map`` (any format): the file's joint name → the
+    model's, for files whose names differ (``--map``); chunks carry the model's names."""
+    joint_map = dict(options.pop("joint_map", None) or {})
+    p = Path(str(path))
+    if not (p.is_file() or p.is_dir()):
         raise InputError(str(path), None, "no such file")
-    if trajectory_format(path) == ".mcap":
+    if joint_map:
+        # Ask the reader for the file's names; rename its chunks to the model's.
+        inverse = {model: name for name, model in joint_map.items()}
+        file_names = None if joint_names is None else [inverse.get(n, n) for n in joint_names]
+        chunks = read_trajectory_chunks(path, require_time=require_time, joint_names=file_names,
+                                        hold=tuple(inverse.get(n, n) for n in hold), **options)
+        return _renamed(chunks, joint_map)
+    kind = trajectory_format(path)
+    if kind in (".db3", ".bag", ROSBAG2):
+        from .rosbag import read_bag_chunks
+        return read_bag_chunks(path, joint_names=joint_names, hold=hold, **options)
+    if kind == ".mcap":
         from .mcap import read_mcap_chunks
         return read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
     from .csv import read_csv_chunks
-    return read_csv_chunks(path, require_time=require_time, joint_names=joint_names, **options)
+    return _time_step_checked(read_csv_chunks(path, require_time=require_time, joint_names=joint_names,
+                                              **options), require_time)
+
+
+def _renamed(chunks, joint_map) -> Iterator[Trajectory]:
+    """``chunks`` with their joints renamed by ``joint_map`` (file name → model name)."""
+    for chunk in chunks:
+        names = tuple(joint_map.get(n, n) for n in chunk.joint_names)
+        if len(set(names)) != len(names):
+            twice = next(n for n in names if names.count(n) > 1)
+            raise InputError(chunk.source, "--map", f"two of the file's joints would both be '{twice}' "
+                             f"({', '.join(o for o, n in zip(chunk.joint_names, names) if n == twice)})")
+        yield chunk.replace(joint_names=names)
+
+
+class CsvReadNotes:
+    """What a CSV reader noticed about a file (reported as warnings at the end of a run, as the
+    MCAP reader's :class:`~rnecli.io.mcap.ReadStats` are)."""
+
+    def __init__(self, notes=()):
+        self.notes = list(notes)
+
+    def warnings(self) -> list[str]:
+        return list(self.notes)
+
+
+def _time_step_checked(chunks, require_time: bool) -> Iterator[Trajectory]:
+    """CSV chunks, the first one's median time step checked for a time column that is evidently not
+    in seconds (ms, µs, ns without --time-unit): a warning in ``metadata["read_stats"]``."""
+    import numpy as np
+
+    from .csv_dialects import time_step_warning
+
+    first = True
+    for chunk in chunks:
+        if first:
+            first = False
+            notes = CsvReadNotes()
+            dialect = chunk.metadata.get("csv_dialect")
+            if dialect is not None:
+                notes.notes += [n for n in dialect.notes if n.startswith("--time-unit")]
+            if require_time and chunk.n_samples > 1:
+                warning = time_step_warning(float(np.median(np.diff(chunk.time))), dialect)
+                if warning:
+                    notes.notes.append(f"{chunk.source}: {warning}")
+            chunk.metadata["read_stats"] = notes  # the metadata dict is shared by every chunk of the file
+        yield chunk
 
 
 def open_result_writer(path, joint_names, *, quantities, extra=(), wrenches=False, metadata=None, **format_options):

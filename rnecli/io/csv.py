@@ -69,11 +69,18 @@ def _header_preview(columns, shown=5) -> str:
     return text
 
 
-def _first_bad_cell(path, column_names, first_data_line=2):
-    """Slow path, on error only: the first (row, column, text) that is not a finite float."""
+def _first_bad_cell(path, column_names, first_data_line=2, dialect=None):
+    """Slow path, on error only: the first (row, column, text) that is not a finite float.
+    ``dialect``: the file's :class:`~rnecli.io.csv_dialects.CsvDialect` (its names, its units row)."""
     with open(path, newline="", encoding="utf-8-sig") as handle:
         reader = pycsv.reader(handle)
         header = [h.strip() for h in next(reader)]
+        shown = list(header)  # the file's own names, in the message
+        if dialect is not None:
+            header = list(dialect.columns)
+            for _ in range(dialect.skip_lines):
+                next(reader, None)
+            first_data_line += dialect.skip_lines
         wanted = [header.index(c) for c in column_names if c in header]
         for row_number, row in enumerate(reader, start=first_data_line):
             if len(row) != len(header):
@@ -82,7 +89,7 @@ def _first_bad_cell(path, column_names, first_data_line=2):
                 try:
                     float(row[k])
                 except ValueError:
-                    return row_number, header[k], f"expected a number, got {row[k]!r}"
+                    return row_number, shown[k], f"expected a number, got {row[k]!r}"
     return None
 
 
@@ -111,7 +118,7 @@ def _batch_column(batch, name: str, source, first_row: int) -> np.ndarray:
 
 
 def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
-                    joint_names=None) -> Iterator[Trajectory]:
+                    joint_names=None, time_unit: str | None = None) -> Iterator[Trajectory]:
     """Yield the trajectory in a CSV file as consecutive :class:`Trajectory` chunks.
 
     Every chunk has ``chunk_rows`` samples, the last one possibly fewer. Memory is bounded by the
@@ -122,12 +129,19 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
     ``joint_names``: the joints wanted (e.g. the model's); columns of other joints are neither
     parsed nor checked, so a file may carry any extra column (text included). Every joint of the
     file is listed in ``metadata["file_joints"]`` of each chunk.
+    Other tools' headers (PlotJuggler's, a ``Time`` column, a units row, time in ms/µs/ns with
+    ``time_unit``) are read through :func:`rnecli.io.csv_dialects.interpret_csv`; what it made of
+    the header is ``metadata["csv_dialect"]``.
     """
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     source = str(path)
-    header = read_header(path)
+    from .csv_dialects import interpret_csv
+
+    # Other tools' exports: their header mapped onto rnecli's names once, before any number is parsed.
+    dialect = interpret_csv(path, read_header(path), time_unit=time_unit, require_time=require_time)
+    header = list(dialect.columns)
     time_column, layout = parse_header(header, source, require_time=require_time)
     file_joints = tuple(layout["position"])
     if joint_names is not None:
@@ -152,7 +166,8 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
         own streaming reader reads ahead without bound when the consumer is slower than the disk:
         its memory grew with the file's length.)"""
         with open(path, "rb") as handle:
-            handle.readline()  # the header, parsed above
+            for _ in range(1 + dialect.skip_lines):
+                handle.readline()  # the header, parsed above (and a units row under it)
             leftover = b""
             while True:
                 data = handle.read(block_size)
@@ -171,10 +186,10 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
                     table = pacsv.read_csv(pa.py_buffer(block), read_options=options, parse_options=parse,
                                            convert_options=convert)
                 except (pa.ArrowInvalid, pa.ArrowKeyError) as error:
-                    raise _conversion_error(path, used, error) from None
+                    raise _conversion_error(path, used, error, dialect) from None
                 yield from table.to_batches()
 
-    first_row = 2  # the first data row's line number (the header is line 1)
+    first_row = 2 + dialect.skip_lines  # the first data row's line number (the header is line 1)
     last_time = None
     carry = None  # rows read but not yet yielded: chunks are exactly ``chunk_rows`` long (the last may be shorter)
     for batch in batches():
@@ -183,6 +198,8 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             continue
         if time_column:
             time = _batch_column(batch, time_column, source, first_row)
+            if dialect.time_scale != 1.0:
+                time = time * dialect.time_scale  # --time-unit ms|us|ns: seconds from here on
             check_time(time, source, first_row=first_row, column=time_column)
             if last_time is not None and not time[0] > last_time:
                 raise InputError(source, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
@@ -205,25 +222,25 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
         available = series["time"].shape[0]
         start = 0
         while available - start >= chunk_rows:
-            yield _trajectory_chunk(series, start, start + chunk_rows, joints, source, file_joints)
+            yield _trajectory_chunk(series, start, start + chunk_rows, joints, source, file_joints, dialect)
             start += chunk_rows
         if start < available:
             carry = {key: value[start:] for key, value in series.items()}
     if carry is not None:
-        yield _trajectory_chunk(carry, 0, carry["time"].shape[0], joints, source, file_joints)
+        yield _trajectory_chunk(carry, 0, carry["time"].shape[0], joints, source, file_joints, dialect)
 
 
-def _trajectory_chunk(series, start, stop, joints, source, file_joints) -> Trajectory:
+def _trajectory_chunk(series, start, stop, joints, source, file_joints, dialect=None) -> Trajectory:
     def cut(name):
         values = series.get(name)
         return None if values is None else values[start:stop]
     return Trajectory(time=cut("time"), joint_names=joints, position=cut("position"), velocity=cut("velocity"),
                       acceleration=cut("acceleration"), effort=cut("effort"), source=source,
-                      metadata={"file_joints": file_joints})
+                      metadata={"file_joints": file_joints, "csv_dialect": dialect})
 
 
-def _conversion_error(path, used, error) -> InputError:
-    found = _first_bad_cell(path, used)
+def _conversion_error(path, used, error, dialect=None) -> InputError:
+    found = _first_bad_cell(path, used, dialect=dialect)
     if found is not None:
         row, column, message = found
         return InputError(str(path), f"row {row}" + (f", column '{column}'" if column else ""), message)

@@ -8,28 +8,52 @@ from ..errors import InputError
 from ..model import RobotDescription, RobotModel, build_model
 
 
-def read_description(path) -> RobotDescription:
-    """Read a robot file by its extension: ``.urdf`` (or ``.xml``) or a DH ``.toml``."""
+#: Robot file types by extension; a bag or MCAP log carrying /robot_description is one too.
+ROBOT_FORMATS = (".urdf", ".xml", ".toml", ".xacro")
+
+
+def read_description(path, *, xacro_args=None, package_paths=()) -> RobotDescription:
+    """Read a robot file by its extension: ``.urdf`` (or ``.xml``), a DH ``.toml``, a ``.xacro``
+    (expanded with ``xacro_args``, ``$(find pkg)`` through ``package_paths``), or a bag / MCAP log
+    carrying ``/robot_description`` (:mod:`rnecli.loaders.xacro`)."""
+    import dataclasses
+
     path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".xacro" or (suffix not in ROBOT_FORMATS and _is_log(path)):
+        from .xacro import bag_robot, xacro_robot
+
+        with (xacro_robot(path, xacro_args, package_paths) if suffix == ".xacro" else bag_robot(path)) as robot:
+            try:
+                description = read_description(robot.path)
+            except InputError as error:  # name what the user gave, not the temporary file
+                raise type(error)(robot.label, error.location, error.message) from None
+        return dataclasses.replace(description, source=robot.label)
     if not path.is_file():
         raise InputError(str(path), None, "no such file")
-    suffix = path.suffix.lower()
     if suffix in (".urdf", ".xml"):
         from .urdf import read_urdf
         return read_urdf(path)
     if suffix == ".toml":
         from .dh import read_dh
         return read_dh(path)
-    hint = ": expand it first, e.g. `xacro robot.urdf.xacro > robot.urdf`" if suffix == ".xacro" else ""
-    raise InputError(str(path), None, f"unknown robot file type '{suffix}' (expected .urdf, .xml or a DH .toml){hint}")
+    raise InputError(str(path), None, f"unknown robot file type '{suffix}' (expected .urdf, .xml, .xacro or a DH "
+                     ".toml; or a bag carrying /robot_description)")
 
 
-def load_robot(path, params=None) -> RobotModel:
-    """Load a robot file by its extension: ``.urdf`` (or ``.xml``) or a DH ``.toml``.
+def _is_log(path: Path) -> bool:
+    """A bag or MCAP log (which may carry /robot_description), by name only."""
+    return path.is_dir() or path.name == "metadata.yaml" or path.suffix.lower() in (".mcap", ".db3", ".bag")
+
+
+def load_robot(path, params=None, *, xacro_args=None, package_paths=()) -> RobotModel:
+    """Load a robot file by its extension: ``.urdf`` (or ``.xml``), a DH ``.toml``, a ``.xacro``
+    (with ``xacro_args``: NAME → VALUE), or a bag / MCAP log's ``/robot_description``.
 
     ``params``: an optional parameter-override TOML file (see :mod:`rnecli.loaders.params`).
+    ``package_paths``: folders where ROS packages are looked for (:mod:`rnecli.loaders.packages`).
     """
-    description = read_description(path)
+    description = read_description(path, xacro_args=xacro_args, package_paths=package_paths)
     if params is not None:
         from .params import apply_params
         description = apply_params(description, params)

@@ -334,7 +334,7 @@ class _Merger:
 def read_mcap_chunks(path, *, joint_names: Sequence[str] | None = None, hold: Sequence[str] = (),
                      topics: Sequence[str] = (), time_source: str = TIME_SOURCE, salvage: bool = False,
                      reorder_window: float = REORDER_WINDOW, chunk_samples: int = CHUNK_SAMPLES,
-                     stats: ReadStats | None = None, chunk_rows: int | None = None, **_ignored
+                     stats: ReadStats | None = None, chunk_rows: int | None = None, source=None, **_ignored
                      ) -> Iterator[Trajectory]:
     """Yield the JointState motion in an MCAP file as :class:`Trajectory` chunks (module doc).
     ``reorder_window`` in s of stamp time.
@@ -343,11 +343,13 @@ def read_mcap_chunks(path, *, joint_names: Sequence[str] | None = None, hold: Se
     those of them that may be absent (held at a default position by the caller). Without
     ``joint_names``, the joints of the first message. ``stats`` collects what was dropped. Chunks
     have exactly ``chunk_samples`` samples (``chunk_rows`` is a synonym), the last one fewer.
+    ``source``: an opened message log with :class:`McapSource`'s interface (schemas, channels,
+    batches, damage) to read instead of ``path``, e.g. a rosbag (:mod:`rnecli.io.rosbag`).
     """
     chunk_samples = int(chunk_rows or chunk_samples)
     if time_source not in TIME_SOURCES:
         raise ValueError(f"time_source must be one of {TIME_SOURCES}")
-    source = McapSource(path, salvage=salvage)
+    source = source if source is not None else McapSource(path, salvage=salvage)
     stats = stats if stats is not None else ReadStats()
     channels = select_channels(source, tuple(topics))
     topic_names = ", ".join(sorted({c.topic for c, _ in channels}))

@@ -1,0 +1,443 @@
+"""ROS bags as trajectories: rosbag2 folders (MCAP or sqlite3 storage, split files), a lone ``.db3``,
+ROS 1 ``.bag`` files.
+
+Each kind is opened as a *message log* with the interface of :class:`~rnecli.io.mcap.McapSource`
+(``schemas``, ``channels``, ``batches(channel_ids)``, ``damage``), so that the MCAP reader's
+decoding, merging by stamp and reorder window (:func:`~rnecli.io.mcap.read_mcap_chunks`) read every
+bag the same way, with the same options (``--topic``, ``--time-source``, ``--reorder-window``,
+``--salvage``):
+
+* **rosbag2, MCAP storage**: each split file is an :class:`McapSource` of its own (rnecli's
+  indexed reader and vectorised CDR decoding, file by file); the files are read in the order
+  ``metadata.yaml`` lists them, as one stream. Channels are matched across files by topic, type and
+  encoding and given one id each.
+* **rosbag2, sqlite3 storage** and a lone ``.db3``: rosbags' reader gives each message's raw CDR
+  bytes; they are gathered into batches of many messages and decoded as MCAP's are.
+* **ROS 1** ``.bag``: rosbags' reader gives ROS 1 serialised bytes, converted to CDR per message by
+  rosbags (deserialised from ROS 1, serialised as CDR), then batched and decoded the same way.
+
+Times are int64 ns: the log time is the bag's receive time stamp. ``rosbags`` is imported only
+when a bag is opened. Nothing here knows what a JointState means; :mod:`rnecli.io.jointstate` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Iterator, Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from .jointstate import JOINT_STATE_MSGDEF, JOINT_STATE_NAMES
+
+if TYPE_CHECKING:
+    from .mcap import MessageBatch
+
+BAG_SUFFIXES = (".db3", ".bag")
+METADATA = "metadata.yaml"
+ROBOT_DESCRIPTION = "/robot_description"
+STRING = "std_msgs/msg/String"
+BATCH_MESSAGES = 16384
+
+
+def bag_kind(path) -> str | None:
+    """``"rosbag2"`` (a folder holding ``metadata.yaml``, or that file), ``"db3"``, ``"ros1"``, or None."""
+    p = Path(str(path))
+    if p.is_dir():
+        return "rosbag2" if (p / METADATA).is_file() else None
+    if p.name == METADATA:
+        return "rosbag2"
+    return {".db3": "db3", ".bag": "ros1"}.get(p.suffix.lower())
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a message log: its type (schema name), encoding and message count (None: unknown)."""
+
+    topic: str
+    type: str
+    encoding: str
+    count: int | None
+
+
+def _batch(messages) -> MessageBatch:
+    """A :class:`MessageBatch` of (channel id, log time ns, payload bytes) triples."""
+    from .mcap import MessageBatch
+
+    lengths = np.fromiter((len(m[2]) for m in messages), np.int64, len(messages))
+    offsets = np.zeros(len(messages), np.int64)
+    np.cumsum(lengths[:-1], out=offsets[1:])
+    channel = np.fromiter((m[0] for m in messages), np.int64, len(messages))
+    log_time = np.fromiter((m[1] for m in messages), np.int64, len(messages))
+    buffer = np.frombuffer(b"".join(m[2] for m in messages), np.uint8)
+    return MessageBatch(channel, log_time, log_time.copy(), np.zeros(len(messages), np.int64), buffer, offsets,
+                        lengths)
+
+
+def _schema(schema_id: int, name: str, msgdef: str):
+    from mcap.records import Schema
+
+    return Schema(id=schema_id, name=name, encoding="ros2msg", data=msgdef.encode())
+
+
+def _channel(channel_id: int, topic: str, schema_id: int, encoding: str = "cdr"):
+    from mcap.records import Channel
+
+    return Channel(id=channel_id, topic=topic, message_encoding=encoding, metadata={}, schema_id=schema_id)
+
+
+class _RosbagsLog:
+    """A bag read through rosbags (sqlite3 rosbag2, a lone .db3, ROS 1): messages batched as CDR."""
+
+    def __init__(self, path: str, kind: str, *, salvage: bool = False):
+        self.path = path
+        self.kind = kind
+        self.salvage = salvage
+        self.damage: str | None = None
+        self._reader = _open_rosbags(path, kind)
+        self.schemas: dict = {}
+        self.channels: dict = {}
+        self._connections: dict = {}
+        for connection in self._reader.connections:
+            cid = len(self.channels) + 1
+            self._connections[cid] = connection
+            # A ROS 1 JointState is handed on as ROS 2's (see _to_cdr): its definition with it.
+            msgdef = (JOINT_STATE_MSGDEF if kind == "ros1" and connection.msgtype in JOINT_STATE_NAMES
+                      else _msgdef_text(connection))
+            self.schemas[cid] = _schema(cid, connection.msgtype, msgdef)
+            self.channels[cid] = _channel(cid, connection.topic, cid)
+        self._typestore = None
+
+    def topics(self) -> list[TopicInfo]:
+        return [TopicInfo(c.topic, c.msgtype, "ros1" if self.kind == "ros1" else "cdr", int(c.msgcount))
+                for c in self._connections.values()]
+
+    @property
+    def time_range_ns(self) -> tuple[int, int] | None:
+        reader = self._reader
+        if not getattr(reader, "message_count", 0):
+            return None
+        return int(reader.start_time), int(reader.end_time) - 1  # rosbags: end_time is one past the last
+
+    def _to_cdr(self, connection, raw):
+        if self.kind != "ros1":
+            return raw
+        if self._typestore is None:
+            self._typestore = _typestore_for(self._connections.values())
+        # Deserialise and serialise rather than rosbags' byte-level ros1_to_cdr: that one misreads
+        # string arrays (a JointState's names) in rosbags 0.11. A JointState becomes ROS 2's (whose
+        # header has no seq), the layout rnecli's vectorised decoder reads.
+        message = self._typestore.deserialize_ros1(raw, connection.msgtype)
+        if connection.msgtype in JOINT_STATE_NAMES:
+            from .jointstate import encode_joint_states
+
+            stamp = int(message.header.stamp.sec) * 1_000_000_000 + int(message.header.stamp.nanosec)
+            arrays = [np.asarray(getattr(message, f), np.float64).reshape(1, -1)
+                      for f in ("position", "velocity", "effort")]
+            return encode_joint_states(np.array([stamp], np.int64), list(message.name),
+                                       *[a if a.size else None for a in arrays],
+                                       frame_id=message.header.frame_id)[0].tobytes()
+        return self._typestore.serialize_cdr(message, connection.msgtype)
+
+    def raw_messages(self, channel_ids) -> Iterator[tuple[int, int, bytes]]:
+        """(channel id, log time ns, CDR bytes) in log-time order."""
+        ids = {v.id: k for k, v in self._connections.items()}  # rosbags' connection id → ours
+        wanted = [c for k, c in self._connections.items() if channel_ids is None or k in set(channel_ids)]
+        if not wanted:
+            return
+        try:
+            for connection, timestamp, raw in self._reader.messages(connections=wanted):
+                yield ids[connection.id], int(timestamp), self._to_cdr(connection, raw)
+        except Exception as error:  # rosbags' own errors for a damaged file
+            description = f"damaged bag ({type(error).__name__}: {error})"
+            if not self.salvage:
+                raise InputError(self.path, None, description + "; --salvage processes the messages before the "
+                                 "damage") from None
+            self.damage = description
+
+    def batches(self, channel_ids, *, batch_messages: int = BATCH_MESSAGES):
+        pending: list = []
+        for message in self.raw_messages(channel_ids):
+            pending.append(message)
+            if len(pending) >= batch_messages:
+                yield _batch(pending)
+                pending = []
+        if pending:
+            yield _batch(pending)
+
+    def close(self):
+        self._reader.close()
+
+
+class _McapSequence:
+    """A rosbag2 folder in MCAP storage: its split files, in order, as one message log."""
+
+    def __init__(self, path: str, files: Sequence[Path], *, salvage: bool = False):
+        from .mcap import McapSource
+
+        self.path = path
+        self.salvage = salvage
+        self.files = [McapSource(f, salvage=salvage) for f in files]
+        self.schemas: dict = {}
+        self.channels: dict = {}
+        self._local: list[dict[int, int]] = []  # per file: its channel id → ours
+        schema_ids: dict = {}
+        channel_ids: dict = {}
+        for source in self.files:
+            local = {}
+            for channel in source.channels.values():
+                schema = source.schemas.get(channel.schema_id) if channel.schema_id else None
+                skey = None if schema is None else (schema.name, schema.encoding, bytes(schema.data))
+                if schema is not None and skey is not None and skey not in schema_ids:
+                    schema_ids[skey] = len(schema_ids) + 1
+                    self.schemas[schema_ids[skey]] = type(schema)(id=schema_ids[skey], name=schema.name,
+                                                                  encoding=schema.encoding, data=schema.data)
+                sid = 0 if skey is None else schema_ids[skey]
+                ckey = (channel.topic, sid, channel.message_encoding)
+                if ckey not in channel_ids:
+                    channel_ids[ckey] = len(channel_ids) + 1
+                    self.channels[channel_ids[ckey]] = type(channel)(
+                        id=channel_ids[ckey], topic=channel.topic, message_encoding=channel.message_encoding,
+                        metadata=dict(channel.metadata), schema_id=sid)
+                local[channel.id] = channel_ids[ckey]
+            self._local.append(local)
+
+    @property
+    def damage(self) -> str | None:
+        for path, source in zip(self._paths(), self.files):
+            if source.damage:
+                return f"{Path(path).name}: {source.damage}"
+        return None
+
+    def _paths(self):
+        return [s.path for s in self.files]
+
+    def topics(self) -> list[TopicInfo]:
+        counts: dict[int, int | None] = {}
+        for source, local in zip(self.files, self._local):
+            stats = source.summary.statistics if source.summary is not None else None
+            for cid, ours in local.items():
+                here = None if stats is None else int(stats.channel_message_counts.get(cid, 0))
+                before = counts.get(ours, 0)
+                counts[ours] = None if here is None or before is None else before + here
+        out = []
+        for cid, channel in self.channels.items():
+            schema = self.schemas.get(channel.schema_id)
+            out.append(TopicInfo(channel.topic, schema.name if schema is not None else "", channel.message_encoding,
+                                 counts.get(cid)))
+        return out
+
+    @property
+    def time_range_ns(self) -> tuple[int, int] | None:
+        ranges = [(s.summary.statistics.message_start_time, s.summary.statistics.message_end_time)
+                  for s in self.files if s.summary is not None and s.summary.statistics is not None
+                  and s.summary.statistics.message_count]
+        if not ranges:
+            return None
+        return int(min(r[0] for r in ranges)), int(max(r[1] for r in ranges))
+
+    def batches(self, channel_ids, *, batch_messages: int = BATCH_MESSAGES):
+        for source, local in zip(self.files, self._local):
+            inverse: dict[int, list[int]] = {}
+            for mine, ours in local.items():
+                inverse.setdefault(ours, []).append(mine)
+            wanted = None if channel_ids is None else [m for c in channel_ids for m in inverse.get(int(c), [])]
+            if wanted is not None and not wanted:
+                continue
+            table = np.zeros(max(local, default=0) + 1, np.int64)
+            for mine, ours in local.items():
+                table[mine] = ours
+            for batch in source.batches(wanted):
+                batch.channel_id = table[batch.channel_id]
+                yield batch
+            if source.damage:  # a salvaged file stops the stream there: later files would not be in order
+                return
+
+    def raw_messages(self, channel_ids) -> Iterator[tuple[int, int, bytes]]:
+        for batch in self.batches(channel_ids):
+            for k in range(len(batch)):
+                start = int(batch.offsets[k])
+                yield (int(batch.channel_id[k]), int(batch.log_time[k]),
+                       batch.buffer[start:start + int(batch.lengths[k])].tobytes())
+
+    def close(self):
+        pass
+
+
+def _rosbag2_folder(path) -> Path:
+    p = Path(str(path))
+    return p.parent if p.name == METADATA else p
+
+
+def _read_metadata(folder: Path, source: str) -> dict:
+    from ruamel.yaml import YAML  # rosbags' own YAML library, so no other dependency
+
+    try:
+        data = YAML(typ="safe").load((folder / METADATA).read_text(encoding="utf-8"))
+    except OSError as error:
+        raise InputError(str(folder / METADATA), None, f"cannot read: {error.strerror}") from None
+    except Exception as error:  # ruamel's parser errors: not YAML
+        raise InputError(str(folder / METADATA), None, f"malformed YAML: {error}") from None
+    info = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None
+    if not isinstance(info, dict):
+        raise InputError(source, METADATA, "expected a 'rosbag2_bagfile_information' mapping (is this a rosbag2 "
+                         "metadata.yaml?)")
+    return info
+
+
+def open_bag(path, *, salvage: bool = False):
+    """The message log of the bag at ``path`` (see the module docstring). Raises :class:`InputError`
+    saying what was found and what to do for anything that is not a readable bag."""
+    source = str(path)
+    kind = bag_kind(path)
+    if kind is None:
+        p = Path(source)
+        if p.is_dir():
+            raise InputError(source, None, f"a folder without {METADATA}: not a rosbag2 bag (give the bag's folder, "
+                             f"its {METADATA}, a .db3, .bag or .mcap file, or a CSV)")
+        raise InputError(source, None, f"not a bag (expected a rosbag2 folder, its {METADATA}, .db3 or .bag)")
+    if kind == "rosbag2":
+        folder = _rosbag2_folder(path)
+        info = _read_metadata(folder, source)
+        storage = str(info.get("storage_identifier", ""))
+        files = [folder / str(f) for f in info.get("relative_file_paths") or []]
+        if not files:
+            raise InputError(source, METADATA, "lists no storage files ('relative_file_paths' is empty)")
+        missing = [f.name for f in files if not f.is_file()]
+        if missing:
+            raise InputError(source, METADATA, f"lists file(s) that are not in the folder: {', '.join(missing)} "
+                             "(was the bag copied only in part?)")
+        if info.get("compression_mode") and str(info.get("compression_mode")).upper() not in ("", "NONE"):
+            raise InputError(source, METADATA, f"the bag is compressed file by file ({info.get('compression_mode')}, "
+                             f"{info.get('compression_format')}); decompress it first, e.g. `ros2 bag convert`")
+        if storage == "mcap":
+            return _McapSequence(source, files, salvage=salvage)
+        if storage == "sqlite3":
+            return _RosbagsLog(source, "rosbag2", salvage=salvage)
+        raise InputError(source, METADATA, f"storage '{storage}' is not supported (expected mcap or sqlite3)")
+    return _RosbagsLog(source, kind, salvage=salvage)
+
+
+def _open_rosbags(path: str, kind: str):
+    """rosbags' reader for a sqlite3 rosbag2 folder, a lone .db3 or a ROS 1 bag, opened."""
+    reader: Any
+    try:
+        if kind == "ros1":
+            from rosbags.rosbag1 import Reader as Ros1Reader
+
+            reader = Ros1Reader(Path(path))
+        else:
+            from rosbags.rosbag2 import Reader as Ros2Reader
+
+            target = _rosbag2_folder(path) if kind == "rosbag2" else Path(path)
+            reader = Ros2Reader(target)
+        reader.open()
+    except InputError:
+        raise
+    except Exception as error:  # rosbags' ReaderError and friends: not a bag, damaged, unsupported version
+        what = {"ros1": "ROS 1 bag", "db3": "rosbag2 sqlite3 file", "rosbag2": "rosbag2 folder"}[kind]
+        raise InputError(path, None, f"cannot read it as a {what}: {error}") from None
+    return reader
+
+
+def _msgdef_text(connection) -> str:
+    """The connection's message definition as ``ros2msg`` text, or the standard JointState definition
+    (sqlite3 bags before Iron store none; the decoder needs one only for irregular messages)."""
+    msgdef = getattr(connection, "msgdef", None)
+    text = getattr(msgdef, "data", msgdef)  # rosbags ≥ 0.10: a MessageDefinition; before: the text
+    if isinstance(text, str) and text.strip() and getattr(getattr(msgdef, "format", None), "name", "MSG") == "MSG":
+        return text
+    return JOINT_STATE_MSGDEF
+
+
+def _typestore_for(connections):
+    """A rosbags type store that knows every message type of a ROS 1 bag (from the bag's own
+    definitions), for converting its messages to CDR."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    types: dict = {}
+    for connection in connections:
+        text = getattr(connection.msgdef, "data", connection.msgdef)
+        try:
+            types.update(get_types_from_msg(text, connection.msgtype))
+        except Exception:  # noqa: BLE001 - a definition rosbags cannot parse: the store's own is used
+            continue
+    try:
+        store.register(types)
+    except Exception:  # noqa: BLE001 - types already known (and equal) to the store
+        pass
+    return store
+
+
+# ----- a bag's robot description ------------------------------------------------------------------
+
+
+def _cdr_string(data: bytes) -> str:
+    """A ``std_msgs/msg/String`` from its CDR bytes: a 4-byte header, uint32 length with the NUL, the text."""
+    if len(data) < 8:
+        raise ValueError("too short for a std_msgs/msg/String")
+    little = data[1] == 1
+    length = int.from_bytes(data[4:8], "little" if little else "big")
+    text = data[8:8 + length]
+    if len(text) != length:
+        raise ValueError("the string runs past the message")
+    return text.rstrip(b"\0").decode("utf-8")
+
+
+def robot_description(log, *, topic: str = ROBOT_DESCRIPTION) -> str | None:
+    """The URDF text of the first message on ``topic`` (``std_msgs/msg/String``) in a message log
+    (a bag, or an :class:`McapSource`), or None when the log has no such topic."""
+    ids = [cid for cid, channel in log.channels.items() if channel.topic == topic]
+    if not ids:
+        return None
+    schema = log.schemas.get(log.channels[ids[0]].schema_id)
+    name = schema.name if schema is not None else ""
+    if name not in (STRING, "std_msgs/String"):
+        raise InputError(log.path, f"topic {topic}", f"carries {name or 'no schema'}, expected {STRING}")
+    encoding = log.channels[ids[0]].message_encoding
+    for _, _, data in _first_messages(log, ids):
+        try:
+            if encoding == "json":
+                import json
+
+                return str(json.loads(data)["data"])
+            return _cdr_string(data)
+        except (ValueError, KeyError, UnicodeDecodeError) as error:
+            raise InputError(log.path, f"topic {topic}", f"unreadable robot description: {error}") from None
+    return None
+
+
+def _first_messages(log, ids):
+    raw = getattr(log, "raw_messages", None)
+    if raw is not None:
+        yield from raw(ids)
+        return
+    for batch in log.batches(ids):  # an McapSource
+        for k in range(len(batch)):
+            start = int(batch.offsets[k])
+            yield int(batch.channel_id[k]), int(batch.log_time[k]), batch.buffer[start:start + int(batch.lengths[k])
+                                                                                  ].tobytes()
+
+
+def read_bag_chunks(path, *, salvage: bool = False, **options):
+    """The JointState motion in a bag as :class:`~rnecli.trajectory.Trajectory` chunks: the MCAP
+    reader's (:func:`~rnecli.io.mcap.read_mcap_chunks`, same options) on the bag's message log."""
+    from .mcap import read_mcap_chunks
+
+    log = open_bag(path, salvage=salvage)
+    return read_mcap_chunks(path, source=log, salvage=salvage, **options)
+
+
+def open_log_for_description(path):
+    """The message log at ``path`` (a bag, or an MCAP file) opened to look for its robot description."""
+    if Path(str(path)).suffix.lower() == ".mcap":
+        from .mcap import McapSource
+
+        if not Path(str(path)).is_file():
+            raise InputError(str(path), None, "no such file")
+        return McapSource(path)
+    if not Path(str(path)).exists():
+        raise InputError(str(path), None, "no such file or folder")
+    return open_bag(path)
