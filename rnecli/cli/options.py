@@ -521,6 +521,13 @@ class RobotSource(OptionGroup):
 
         from ..loaders.xacro import RobotFile, bag_robot, parse_xacro_args, xacro_robot
 
+        if self.package_paths:
+            # rerun's URDF loader (the recording's meshes) looks in ROS_PACKAGE_PATH only: put the
+            # --package-path folders there too, for this process.
+            import os
+
+            os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(
+                [*self.package_paths, *filter(None, os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep))])
         if robot is None:
             if self.xacro_args:
                 raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")

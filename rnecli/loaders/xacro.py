@@ -66,10 +66,14 @@ def expand_xacro(path, args: Mapping[str, str] | None = None, package_paths: Seq
         except InputError:
             raise
         except Exception as error:  # xacro's XacroException, ArgException, XML errors, a failed ${...}
+            import re
+
             name = type(error).__name__
             message = str(error) or name
-            if name == "ArgException":
-                message = f"undefined argument '{message}': give it with --xacro-arg {message}:=VALUE"
+            undefined = re.search(r"Undefined substitution argument (\S+)", message)
+            if name == "ArgException" or undefined:
+                arg = undefined.group(1) if undefined else message
+                message = f"undefined argument '{arg}': give it with --xacro-arg {arg}:=VALUE"
             raise InputError(source, None, f"cannot expand xacro: {message}") from None
         finally:
             substitution_args._eval_find = original

@@ -18,7 +18,6 @@ weight draws 0.5 m long (m per N, m per N·m).
 
 from __future__ import annotations
 
-import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Callable
@@ -33,31 +32,29 @@ from .sdk import first_line, time_index
 WRENCH_COLORS = {"force": (230, 80, 40), "moment": (60, 120, 230)}  # RGB of the reaction wrench arrows
 
 
-def missing_meshes(urdf_path) -> list[str]:
+def missing_meshes(urdf_path, package_paths=()) -> list[str]:
     """Warnings for the URDF's visual mesh files that cannot be found (the viewer draws nothing
     for them). Relative names are resolved against the URDF's folder, ``file://`` as absolute paths,
-    ``package://<pkg>/…`` through ``ROS_PACKAGE_PATH`` (the same places rerun's loader looks)."""
+    ``package://<pkg>/…`` through ``package_paths`` (--package-path), ``ROS_PACKAGE_PATH`` and
+    ``AMENT_PREFIX_PATH`` (:mod:`rnecli.loaders.packages`); a warning for a ``package://`` name says
+    where it looked."""
+    from ..loaders.packages import resolve_uri, search_places
+
     try:
         root = ET.parse(urdf_path).getroot()
     except (ET.ParseError, OSError):
         return []
     folder = Path(urdf_path).resolve().parent
-    packages = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
     out = []
     for link in root.iter("link"):
         for mesh in link.findall("visual/geometry/mesh"):
             name = mesh.get("filename", "")
-            candidates: list[Path] = []
-            if name.startswith("package://"):
-                package, _, rest = name[len("package://"):].partition("/")
-                candidates = [p / package / rest for p in packages] + [p / rest for p in packages
-                                                                        if p.name == package]
-            elif name.startswith("file://"):
-                candidates = [Path(name[len("file://"):])]
-            elif name:
-                candidates = [folder / name]
-            if not any(c.is_file() for c in candidates):
-                out.append(f"{urdf_path}: link '{link.get('name')}': mesh file '{name}' not found; "
+            if not name:
+                continue
+            found = resolve_uri(name, folder, package_paths)
+            if found is None or not found.is_file():
+                where = f" (looked in: {search_places(package_paths)})" if name.startswith("package://") else ""
+                out.append(f"{urdf_path}: link '{link.get('name')}': mesh file '{name}' not found{where}; "
                            "the recording shows that visual without it")
     return out
 
