@@ -53,3 +53,5 @@ RERUN_DECIMATE = 1  # every N-th sample of the time series
 
 # ----- CSV exports of other tools -----
 TIME_UNITS = ("s", "ms", "us", "ns")  # --time-unit choices (rnecli.io.csv_dialects.TIME_UNITS: their scales)
+INFO_FORMATS = ("text", "json")  # rnecli info --format
+INFO_FORMAT = "text"

@@ -207,6 +207,12 @@ def external_wrenches(model: RobotModel, wrench_values) -> tuple:
     return tuple(external)
 
 
+def format_option(name: str, choices, default, help: str) -> Decorator:
+    """--format, declared once: its choices, default and meaning are the command's (``torques``: the
+    MCAP output's encoding; ``info``: text or JSON)."""
+    return click.option("--format", name, type=click.Choice(choices), default=default, show_default=True, help=help)
+
+
 # ----- MCAP input and output -----------------------------------------------------------------------
 
 
@@ -281,10 +287,8 @@ def mcap_options(*, batch: bool = False) -> Decorator:
     copy_input = click.option("--copy-input", is_flag=True,
                               help="MCAP output: also copy every channel of the MCAP input, for one self-contained "
                                    "file.")
-    mcap_format = click.option("--format", "mcap_format", type=click.Choice(defaults.MCAP_FORMATS),
-                               default=defaults.MCAP_FORMAT, show_default=True,
-                               help="MCAP output encoding: ROS 2 CDR (profile ros2) or JSON messages with a JSON "
-                                    "schema.")
+    mcap_format = format_option("mcap_format", defaults.MCAP_FORMATS, defaults.MCAP_FORMAT,
+                                "MCAP output encoding: ROS 2 CDR (profile ros2) or JSON messages with a JSON schema.")
     return options(topic, time_source, absolute_time, output_topic, copy_input, mcap_format, salvage, reorder_window)
 
 
