@@ -213,3 +213,25 @@ def test_refused_bags_say_what_was_found(tmp_path, bags):
     result = run("torques", ROBOT, garbage, "-o", tmp_path / "x.csv")
     assert result.exit_code == EXIT_BAD_INPUT and "cannot read it as a ROS 1 bag" in result.output
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_ros1_irregular_messages_convert_like_rosbags(tmp_path):
+    """Joints split over two messages per stamp (different layouts in one batch), a frame id, effort
+    in some messages only: the batched ROS 1 → CDR conversion reads what rosbags' deserialiser does."""
+    store = get_typestore(Stores.ROS1_NOETIC)
+    types = store.types
+    Header, Time, State = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"], types[JOINT_STATE]
+    stamps, position, velocity = motion()
+    path = tmp_path / "split.bag"
+    with Ros1Writer(path) as writer:
+        connection = writer.add_connection("/joint_states", JOINT_STATE, typestore=store)
+        for i, ns in enumerate(stamps):
+            header = Header(seq=i, stamp=Time(sec=int(ns) // 10**9, nanosec=int(ns) % 10**9), frame_id="arm" * (i % 2))
+            for part in (slice(0, 3), slice(3, 7)):
+                effort = position[i, part] * 2 if i % 3 == 0 else np.zeros(0)
+                message = State(header=header, name=JOINTS[part], position=position[i, part],
+                                velocity=velocity[i, part], effort=effort)
+                writer.write(connection, int(ns) + part.start, store.serialize_ros1(message, JOINT_STATE))
+    t = concatenate(list(read_trajectory_chunks(path, joint_names=JOINTS)))
+    assert np.array_equal(t.time_ns, stamps)
+    assert np.array_equal(t.position, position) and np.array_equal(t.velocity, velocity)

@@ -158,13 +158,44 @@ class _RosbagsLog:
 
     def batches(self, channel_ids, *, batch_messages: int = BATCH_MESSAGES):
         pending: list = []
-        for message in self.raw_messages(channel_ids):
+        # ROS 1: gather the raw bytes and convert the JointStates of a whole batch at once.
+        messages = self._ros1_messages(channel_ids) if self.kind == "ros1" else self.raw_messages(channel_ids)
+        for message in messages:
             pending.append(message)
             if len(pending) >= batch_messages:
-                yield _batch(pending)
+                yield self._finish(_batch(pending))
                 pending = []
         if pending:
-            yield _batch(pending)
+            yield self._finish(_batch(pending))
+
+    def _ros1_messages(self, channel_ids) -> Iterator[tuple[int, int, bytes]]:
+        """(channel id, log time ns, ROS 1 bytes) in log-time order."""
+        ids = {v.id: k for k, v in self._connections.items()}
+        wanted = [c for k, c in self._connections.items() if channel_ids is None or k in set(channel_ids)]
+        if not wanted:
+            return
+        try:
+            for connection, timestamp, raw in self._reader.messages(connections=wanted):
+                yield ids[connection.id], int(timestamp), raw
+        except Exception as error:  # rosbags' own errors for a damaged file
+            description = f"damaged bag ({type(error).__name__}: {error})"
+            if not self.salvage:
+                raise InputError(self.path, None, description + "; --salvage processes the messages before the "
+                                 "damage") from None
+            self.damage = description
+
+    def _finish(self, batch):
+        """A batch as CDR: ROS 1 JointStates converted many at a time (:func:`ros1_joint_states_to_cdr`),
+        any other ROS 1 message one by one through rosbags."""
+        if self.kind != "ros1":
+            return batch
+        joint_state = np.array([self._connections[int(c)].msgtype in JOINT_STATE_NAMES for c in batch.channel_id])
+
+        def one(k):
+            start = int(batch.offsets[k])
+            raw = batch.buffer[start:start + int(batch.lengths[k])].tobytes()
+            return self._to_cdr(self._connections[int(batch.channel_id[k])], raw)
+        return ros1_joint_states_to_cdr(batch, joint_state, one)
 
     def close(self):
         self._reader.close()
@@ -441,3 +472,123 @@ def open_log_for_description(path):
     if not Path(str(path)).exists():
         raise InputError(str(path), None, "no such file or folder")
     return open_bag(path)
+
+
+# ----- ROS 1 JointState → CDR, many messages at a time -----------------------------------------------
+
+
+def _ros1_layout(data: bytes):
+    """(frame id, names, [(offset, count) of position, velocity, effort]) of one ROS 1 JointState:
+    little endian, no alignment; uint32 seq, uint32 secs, uint32 nsecs, string frame_id (uint32
+    length, bytes), string[] name, then three float64[] (uint32 count, values)."""
+    import struct
+
+    position = 12
+
+    def uint32():
+        nonlocal position
+        (value,) = struct.unpack_from("<I", data, position)
+        position += 4
+        return value
+
+    def string():
+        nonlocal position
+        length = uint32()
+        text = data[position:position + length]
+        if len(text) != length:
+            raise ValueError("string runs past the message")
+        position += length
+        return text.decode("utf-8")
+
+    frame_id = string()
+    names = tuple(string() for _ in range(uint32()))
+    arrays = []
+    for _ in range(3):
+        count = uint32()
+        arrays.append((position, count))
+        position += 8 * count
+    if position != len(data):
+        raise ValueError("message length does not match its fields")
+    return frame_id, names, arrays
+
+
+def _rows_of(buffer: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
+    """(n, size) uint8: the ``size`` bytes at each of ``offsets`` in ``buffer`` (a strided view when
+    they are evenly spaced, as same-size messages gathered back to back are)."""
+    steps = np.diff(offsets)
+    if len(offsets) > 1 and steps[0] >= size and np.all(steps == steps[0]):
+        start = int(offsets[0])
+        view = buffer[start:start + int(steps[0]) * (len(offsets) - 1) + size]
+        return np.lib.stride_tricks.as_strided(view, shape=(len(offsets), size), strides=(int(steps[0]), 1),
+                                               writeable=False)
+    return buffer[offsets[:, None] + np.arange(size)[None, :]]
+
+
+def ros1_joint_states_to_cdr(batch, joint_state: np.ndarray, convert_one, *, templates_per_length: int = 8):
+    """``batch`` (a :class:`MessageBatch` of ROS 1 messages) with the rows where ``joint_state`` is
+    true converted to ROS 2 CDR JointStates without a Python loop per message: messages are grouped
+    by length, one of each group is parsed into a layout, every message whose bytes other than seq,
+    stamp and values equal it is converted as a column block (stamps and float64 arrays copied into a
+    tiled CDR template, :func:`~rnecli.io.jointstate.encode_joint_states`). The rest (other types,
+    irregular messages) go through ``convert_one(row) -> bytes``."""
+    from .jointstate import encode_joint_states
+
+    n = len(batch)
+    converted: list = [None] * n  # per row: (group matrix, row in it) or bytes
+    blocks = []
+    rows_left = np.flatnonzero(joint_state)
+    lengths = batch.lengths
+    for size in np.unique(lengths[rows_left]):
+        rows = rows_left[lengths[rows_left] == size]
+        for _ in range(templates_per_length):
+            if not len(rows):
+                break
+            first = int(batch.offsets[rows[0]])
+            data = batch.buffer[first:first + int(size)].tobytes()
+            try:
+                frame_id, names, arrays = _ros1_layout(data)
+            except (ValueError, UnicodeDecodeError, Exception):  # noqa: BLE001 - irregular: one by one below
+                break
+            matrix = _rows_of(batch.buffer, batch.offsets[rows], int(size))
+            fixed = np.ones(int(size), bool)
+            fixed[0:12] = False  # seq and stamp
+            for offset, count in arrays:
+                fixed[offset:offset + 8 * count] = False
+            template = np.frombuffer(data, np.uint8)
+            same = np.all(matrix[:, fixed] == template[fixed], axis=1)
+            group, matrix = rows[same], matrix[same]
+            secs = np.ascontiguousarray(matrix[:, 4:8]).view("<u4").reshape(-1).astype(np.int64)
+            nsecs = np.ascontiguousarray(matrix[:, 8:12]).view("<u4").reshape(-1).astype(np.int64)
+            values = [np.ascontiguousarray(matrix[:, o:o + 8 * c]).view("<f8").reshape(len(group), c) if c else None
+                      for o, c in arrays]
+            if len(names) and any(v is not None and v.shape[1] != len(names) for v in values):
+                break  # counts that do not match the names: the decoder's per-message checks will say so
+            encoded = encode_joint_states(secs * 1_000_000_000 + nsecs, names, *values, frame_id=frame_id)
+            blocks.append((group, encoded))
+            rows = rows[~same]
+        for row in rows:
+            converted[int(row)] = bytes(convert_one(int(row)))
+    for row in np.flatnonzero(~joint_state):
+        converted[int(row)] = bytes(convert_one(int(row)))
+    if len(blocks) == 1 and len(blocks[0][0]) == n:  # the usual case: one layout throughout, in order
+        group, encoded = blocks[0]
+        if np.array_equal(group, np.arange(n)):
+            width = encoded.shape[1]
+            return type(batch)(batch.channel_id, batch.log_time, batch.publish_time, batch.sequence,
+                               np.ascontiguousarray(encoded).reshape(-1), np.arange(n, dtype=np.int64) * width,
+                               np.full(n, width, np.int64))
+    out_lengths = np.zeros(n, np.int64)
+    for group, encoded in blocks:
+        out_lengths[group] = encoded.shape[1]
+    loose = [k for k in range(n) if converted[k] is not None]
+    for k in loose:
+        out_lengths[k] = len(converted[k])
+    offsets = np.zeros(n, np.int64)
+    np.cumsum(out_lengths[:-1], out=offsets[1:])
+    buffer = np.empty(int(out_lengths.sum()), np.uint8)
+    for group, encoded in blocks:
+        buffer[offsets[group][:, None] + np.arange(encoded.shape[1])[None, :]] = encoded
+    for k in loose:
+        buffer[offsets[k]:offsets[k] + out_lengths[k]] = np.frombuffer(converted[k], np.uint8)
+    return type(batch)(batch.channel_id, batch.log_time, batch.publish_time, batch.sequence, buffer, offsets,
+                       out_lengths)
