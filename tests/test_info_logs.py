@@ -42,6 +42,8 @@ def test_info_on_a_bag(bags, kind, storage):  # noqa: F811
 def test_info_on_a_bag_with_its_robot(bags):  # noqa: F811
     text = run("info", bags["described"])
     assert "robot description: /robot_description" in text
+    # the span is the JointStates', not the log's (its latched description comes 250 µs earlier)
+    assert "rate: 500 Hz" in text
     assert f"model joints matched: 7 of 7 (robot: /robot_description of {bags['described']})" in text
 
 

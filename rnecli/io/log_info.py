@@ -116,6 +116,21 @@ def _log_range(log):
     return stats.message_start_time, stats.message_end_time
 
 
+def _topic_span(log, kind, topics, fallback):
+    """The log-time span of ``topics``' messages (the JointStates, not the whole log: a latched
+    /robot_description at the start must not count), read from the ends through the indexes."""
+    from .rosbag import mcap_topic_span
+
+    if fallback is None:
+        return None
+    try:
+        if kind == ".mcap":
+            return mcap_topic_span([log.path], topics, fallback)
+        return log.topic_span(topics, fallback)
+    except Exception:  # noqa: BLE001 - an index the library cannot use: the whole log's span
+        return fallback
+
+
 def _describe_log(path, kind, rosbag2) -> dict:
     from .mcap import ReadStats, read_mcap_chunks, select_channels
 
@@ -145,7 +160,7 @@ def _describe_log(path, kind, rosbag2) -> dict:
         samples = sum(t["messages"] or 0 for t in topics if t["topic"] in joint_state_topics)
         if any(t["messages"] is None for t in topics if t["topic"] in joint_state_topics):
             samples = None
-        span = _log_range(log)
+        span = _topic_span(log, kind, joint_state_topics, _log_range(log)) if joint_state_topics else _log_range(log)
         storage = {".mcap": "MCAP", ".db3": "rosbag2 (sqlite3)", ".bag": "ROS 1 bag"}.get(kind)
         if kind == rosbag2:
             files = getattr(log, "files", None)

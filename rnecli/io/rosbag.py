@@ -197,6 +197,17 @@ class _RosbagsLog:
             return self._to_cdr(self._connections[int(batch.channel_id[k])], raw)
         return ros1_joint_states_to_cdr(batch, joint_state, one)
 
+    def topic_span(self, topics, fallback):
+        """(first, last) log time ns of ``topics``' messages (``fallback`` when it has none)."""
+        connections = [c for c in self._connections.values() if c.topic in set(topics)]
+        if not connections:
+            return fallback
+
+        def read(since):
+            for _, time, _ in self._reader.messages(connections=connections, start=since):
+                yield time
+        return first_and_last(read, fallback[1]) or fallback
+
     def close(self):
         self._reader.close()
 
@@ -291,6 +302,10 @@ class _McapSequence:
                 start = int(batch.offsets[k])
                 yield (int(batch.channel_id[k]), int(batch.log_time[k]),
                        batch.buffer[start:start + int(batch.lengths[k])].tobytes())
+
+    def topic_span(self, topics, fallback):
+        """(first, last) log time ns of ``topics``' messages, from the first and the last file."""
+        return mcap_topic_span([s.path for s in self.files], topics, fallback)
 
     def close(self):
         pass
@@ -592,3 +607,45 @@ def ros1_joint_states_to_cdr(batch, joint_state: np.ndarray, convert_one, *, tem
         buffer[offsets[k]:offsets[k] + out_lengths[k]] = np.frombuffer(converted[k], np.uint8)
     return type(batch)(batch.channel_id, batch.log_time, batch.publish_time, batch.sequence, buffer, offsets,
                        out_lengths)
+
+
+# ----- where a topic's messages start and end (for rnecli info) ---------------------------------------
+
+
+def first_and_last(read, end_ns):
+    """(first, last) log time of ``read(since) -> iterator of log times from since`` (None: from the
+    start): the first message, then the last one found in windows before ``end_ns`` that double
+    until one holds a message. None without messages. Reads little of an indexed file."""
+    first = next(iter(read(None)), None)
+    if first is None:
+        return None
+    window = 1_000_000_000
+    last = None
+    while last is None:
+        since = max(int(first), int(end_ns) - window)
+        for time in read(since):
+            last = time
+        if since <= first:
+            break
+        window *= 2
+    return int(first), int(last if last is not None else first)
+
+
+def mcap_topic_span(paths, topics, fallback):
+    """(first, last) log time ns of ``topics``' messages in MCAP files ``paths`` (in order, e.g. a
+    rosbag2 folder's split files), through the mcap library's indexed reader; ``fallback`` (the
+    log's span) when they have none."""
+    from mcap.reader import make_reader
+
+    def reader(files):
+        def read(since):
+            for path in files:
+                with open(path, "rb") as handle:
+                    for _, _, message in make_reader(handle).iter_messages(topics=list(topics), start_time=since):
+                        yield message.log_time
+        return read
+    first = first_and_last(reader(paths), fallback[1])
+    if first is None:
+        return fallback
+    last = first_and_last(reader(list(paths)[-1:]), fallback[1]) if len(paths) > 1 else first
+    return first[0], (last or first)[1]
