@@ -533,6 +533,11 @@ class RobotSource(OptionGroup):
             os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(
                 [*self.package_paths, *filter(None, os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep))])
         if robot is None:
+            from ..io import is_message_log
+
+            if not is_message_log(trajectory):
+                raise click.UsageError(f"missing ROBOT: only a bag or MCAP file carrying /robot_description can be "
+                                       f"given alone (got {trajectory})")
             if self.xacro_args:
                 raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
             return bag_robot(trajectory)

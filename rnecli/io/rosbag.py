@@ -635,13 +635,18 @@ def mcap_topic_span(paths, topics, fallback):
     """(first, last) log time ns of ``topics``' messages in MCAP files ``paths`` (in order, e.g. a
     rosbag2 folder's split files), through the mcap library's indexed reader; ``fallback`` (the
     log's span) when they have none."""
-    from mcap.reader import make_reader
+    import inspect
+
+    from mcap.reader import McapReader, make_reader
+
+    # mcap ≥ 1.3 names the bound starting_at (start_time is deprecated there); older versions only start_time.
+    bound = "starting_at" if "starting_at" in inspect.signature(McapReader.iter_messages).parameters else "start_time"
 
     def reader(files):
         def read(since):
             for path in files:
                 with open(path, "rb") as handle:
-                    for _, _, message in make_reader(handle).iter_messages(topics=list(topics), start_time=since):
+                    for _, _, message in make_reader(handle).iter_messages(topics=list(topics), **{bound: since}):
                         yield message.log_time
         return read
     first = first_and_last(reader(paths), fallback[1])
