@@ -38,7 +38,8 @@ from .provenance import batch_record, has_sidecar
 from .session import AnalysisOptions, analysis_hooks
 
 #: Trajectory files a folder input contributes (matched case-insensitively).
-BATCH_SUFFIXES = (".csv", ".mcap")
+BATCH_SUFFIXES = (".csv", ".mcap", ".db3", ".bag")
+_SUFFIX_LIST = ", ".join(BATCH_SUFFIXES[:-1]) + " or " + BATCH_SUFFIXES[-1]
 REPORT_NAME = "report.json"
 CONNECT_TIMEOUT_S = 20  # to reach a Dask scheduler
 
@@ -77,10 +78,16 @@ def _is_batch_file(name: str) -> bool:
     return not name.startswith(".") and name.lower().endswith(BATCH_SUFFIXES)
 
 
+def _is_rosbag2(path: str) -> bool:
+    """A local rosbag2 folder (it holds metadata.yaml): one input, however many files it is split into."""
+    return os.path.isdir(path) and os.path.isfile(os.path.join(path, "metadata.yaml"))
+
+
 def expand_inputs(inputs: Iterable[str]) -> list[str]:
-    """Files, folders (their ``*.csv`` / ``*.mcap``, not recursive, hidden files left out) and glob
-    patterns (``**`` recurses; the ``.csv`` / ``.mcap`` files they match, and the folders they
-    match as folders) to a list of files: in argument order, each folder or pattern's matches
+    """Files, folders (their ``*.csv`` / ``*.mcap`` / ``*.db3`` / ``*.bag`` and rosbag2 folders, not
+    recursive, hidden files left out) and glob patterns (``**`` recurses; the files they match, and
+    the folders they match as folders) to a list of files: a rosbag2 folder (it holds
+    ``metadata.yaml``) is one input, not a folder of files; in argument order, each folder or pattern's matches
     sorted by name, each file once (the first time it is named). A file named explicitly is
     taken whatever its extension (its reader then says what it expected).
 
@@ -123,26 +130,34 @@ def expand_inputs(inputs: Iterable[str]) -> list[str]:
             else:
                 candidates = [item] if os.path.exists(item) else []
             for candidate in candidates:
-                if os.path.isdir(candidate):
+                if _is_rosbag2(candidate):
+                    add(candidate, os.path.realpath(candidate))
+                    matched_any = True
+                elif os.path.isdir(candidate):
                     for child in sorted(os.listdir(candidate)):
                         full = os.path.join(candidate, child)
-                        if _is_batch_file(child) and os.path.isfile(full):
+                        if (_is_batch_file(child) and os.path.isfile(full)) or (not child.startswith(".")
+                                                                                and _is_rosbag2(full)):
                             add(full, os.path.realpath(full))
                     matched_any = True
                 elif os.path.isfile(candidate) and (not pattern or _is_batch_file(os.path.basename(candidate))):
                     add(candidate, os.path.realpath(candidate))
                     matched_any = True
         if not matched_any:
-            what = (f"pattern matches no {' or '.join(BATCH_SUFFIXES)} file" if _has_magic(item)
+            what = (f"pattern matches no {_SUFFIX_LIST} file or rosbag2 folder" if _has_magic(item)
                     else "no such file or folder")
             raise InputError(item, None, what)
     if not found:
-        raise InputError(None, "INPUTS", f"no {' or '.join(BATCH_SUFFIXES)} files found")
+        raise InputError(None, "INPUTS", f"no {_SUFFIX_LIST} files or rosbag2 folders found")
     return found
 
 
 def _base_name(path: str) -> str:
-    return PurePosixPath(str(path)).name if is_url(path) else os.path.basename(path)
+    if is_url(path):
+        return PurePosixPath(str(path)).name
+    path = os.path.normpath(path)  # a rosbag2 folder given as 'run1/'
+    name = os.path.basename(path)
+    return os.path.basename(os.path.dirname(os.path.abspath(path))) if name == "metadata.yaml" else name
 
 
 def output_path_for(input_path: str, output_dir: str, extension: str) -> str:
@@ -357,7 +372,7 @@ def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, 
     extra_series, report = analysis_hooks(model, job.analysis)
     summary = run_torques(robot, input_path, output_path, job.options, params=params, model=model,
                           extra_series=extra_series, observers=[report],
-                          read_options=dict(job.read_options.get(Path(str(input_path)).suffix.lower(), {})) or None,
+                          read_options=dict(job.read_options.get(_format_key(input_path), {})) or None,
                           writer_options=dict(job.writer_options) or None)
     peaks = [float(v) for v in summary.peak_abs_effort]
     limits = model.effort_limit[model.independent]
@@ -768,3 +783,12 @@ def format_table(results: Sequence[FileResult]) -> list[str]:
     for row in rows:
         lines.append("  ".join(cell.ljust(w) for cell, w in zip(row[:-1], widths)) + "  " + row[-1])
     return lines
+
+
+def _format_key(input_path) -> str:
+    """The key of ``BatchJob.read_options`` for an input: its suffix, or ``rosbag2`` for a rosbag2
+    folder (or its metadata.yaml)."""
+    path = str(input_path)
+    if not is_url(path) and (os.path.isdir(path) or os.path.basename(path) == "metadata.yaml"):
+        return "rosbag2"
+    return Path(path).suffix.lower()

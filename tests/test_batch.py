@@ -289,14 +289,14 @@ def test_expand_inputs_files_folders_globs_dedup(tmp_path):
     assert rel == ["top.csv", "x/a.CSV", "x/b.csv", "x/c.mcap", "x/deep/d.csv"]
     with pytest.raises(InputError, match="no such file or folder"):
         batch.expand_inputs([str(tmp_path / "missing.csv")])
-    with pytest.raises(InputError, match="pattern matches no .csv or .mcap file"):
+    with pytest.raises(InputError, match="pattern matches no .csv, .mcap, .db3 or .bag file"):
         batch.expand_inputs([str(tmp_path / "*.nothing")])
     # A pattern takes trajectories only; an explicit file is taken as named.
     got = batch.expand_inputs([str(tmp_path / "x" / "*"), str(tmp_path / "x" / "readme.md")])
     assert [os.path.relpath(p, tmp_path) for p in got] == ["x/a.CSV", "x/b.csv", "x/c.mcap", "x/deep/d.csv",
                                                            "x/readme.md"]
     (tmp_path / "empty").mkdir()
-    with pytest.raises(InputError, match="no .csv or .mcap files"):
+    with pytest.raises(InputError, match="no .csv, .mcap, .db3 or .bag files"):
         batch.expand_inputs([str(tmp_path / "empty")])
 
 

@@ -235,3 +235,22 @@ def test_ros1_irregular_messages_convert_like_rosbags(tmp_path):
     t = concatenate(list(read_trajectory_chunks(path, joint_names=JOINTS)))
     assert np.array_equal(t.time_ns, stamps)
     assert np.array_equal(t.position, position) and np.array_equal(t.velocity, velocity)
+
+
+def test_batch_takes_bags_as_inputs(bags, tmp_path):
+    """A folder of bags: each rosbag2 folder is one input (not its split files), .db3 and .bag files too;
+    each result is the one `rnecli torques` writes."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copytree(bags["split_mcap"], logs / "split")
+    shutil.copy(bags["ros1"], logs / "motion.bag")
+    shutil.copy(bags["db3"], logs / "lone.db3")
+    out = tmp_path / "results"
+    result = run("batch", ROBOT, logs, "-d", out, "-j", "1", "-q", "--topic", "/joint_states")
+    assert result.exit_code == 0, result.output
+    reference = tmp_path / "reference.csv"
+    assert run("torques", ROBOT, bags["csv"], "-o", reference, "-q").exit_code == 0
+    names = sorted(p.name for p in out.glob("*.csv"))
+    assert names == ["lone.csv", "motion.csv", "split.csv"]
+    for name in names:
+        assert (out / name).read_bytes() == reference.read_bytes(), name

@@ -74,9 +74,11 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     # MCAP reader options go to the .mcap inputs only (a batch may mix formats); only those given,
     # so the reader's own defaults stay the defaults.
     mcap_read = mcap_in.reader_options(changed_only=True)
-    if mcap_read and not any(f.lower().endswith(".mcap") for f in files):
+    from ..io import MESSAGE_LOG_FORMATS, is_message_log
+
+    if mcap_read and not any(is_message_log(f) for f in files):
         raise click.UsageError("--topic, --time-source, --salvage and --reorder-window apply to .mcap inputs, "
-                               "and there are none")
+                               "and there are none (nor rosbag2, .db3 or .bag inputs)")
     writer_options = {}
     if mcap_in.absolute_time:
         if extension != ".csv":
@@ -87,7 +89,8 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
             raise click.BadParameter("applies to MCAP results (--output-format mcap)", param_hint="--output-topic")
         writer_options["output_topic"] = mcap_out.output_topic
     job = batch_lib.BatchJob(robot=robot, params=model_options.params, options=options, output_dir=output_dir,
-                             extension=extension, read_options={".mcap": mcap_read} if mcap_read else {},
+                             extension=extension,
+                             read_options={key: mcap_read for key in MESSAGE_LOG_FORMATS} if mcap_read else {},
                              writer_options=writer_options, analysis=analysis.settings())
     progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
     # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.

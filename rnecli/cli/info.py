@@ -24,8 +24,8 @@ def _fmt_limit(value, unit):
 
 
 @click.command()
-@click.argument("robot", type=click.Path())
-@click.argument("trajectory", type=click.Path(), required=False)
+@click.argument("robot", type=click.Path(), metavar="ROBOT|TRAJECTORY")
+@click.argument("trajectory", type=click.Path(), required=False, metavar="[TRAJECTORY]")
 @params_option()
 @robot_source_options()
 @log_reading_options()

@@ -16,8 +16,8 @@ from .retime import print_retime_summary
 
 
 @click.command()
-@click.argument("robot", type=click.Path())
-@click.argument("trajectory", type=click.Path(), required=False)
+@click.argument("robot", type=click.Path(), metavar="[ROBOT]")
+@click.argument("trajectory", type=click.Path(), required=False, metavar="TRAJECTORY")
 @output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output.")
 @torque_model_options()
 @quiet_option("Print nothing on success.")
@@ -35,7 +35,7 @@ from .retime import print_retime_summary
 def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other values: read back as the groups' objects
     """Joint torques (N·m) and forces (N) of ROBOT along TRAJECTORY.
 
-    ROBOT is a .urdf or a DH .toml. TRAJECTORY is a CSV with a 'time' column (s) and
+    ROBOT is a .urdf, a .xacro or a DH .toml. TRAJECTORY is a CSV with a 'time' column (s) and
     'position/<joint>' columns (a bare '<joint>' header also means position), optionally
     'velocity/…', 'acceleration/…' and measured 'effort/…'; columns are matched to the model by
     joint name. Missing velocities/accelerations are derived (--derive).
