@@ -254,3 +254,31 @@ def test_batch_takes_bags_as_inputs(bags, tmp_path):
     assert names == ["lone.csv", "motion.csv", "split.csv"]
     for name in names:
         assert (out / name).read_bytes() == reference.read_bytes(), name
+
+
+def test_refused_rosbag2_metadata(tmp_path, bags):
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="safe")
+
+    def variant(name, change):
+        folder = tmp_path / name
+        shutil.copytree(bags["split_mcap"], folder)
+        data = yaml.load((folder / "metadata.yaml").read_text())
+        change(data["rosbag2_bagfile_information"])
+        with open(folder / "metadata.yaml", "w") as handle:
+            yaml.dump(data, handle)
+        result = run("torques", ROBOT, folder, "-o", tmp_path / f"{name}.csv")
+        assert result.exit_code == EXIT_BAD_INPUT and "\n" not in result.output.strip()
+        assert not (tmp_path / f"{name}.csv").exists()
+        return result.output
+
+    assert "compressed file by file (file, zstd); decompress it first" in variant(
+        "compressed", lambda i: i.update(compression_mode="file", compression_format="zstd"))
+    assert "storage 'rocksdb' is not supported (expected mcap or sqlite3)" in variant(
+        "rocks", lambda i: i.update(storage_identifier="rocksdb"))
+    assert "lists no storage files" in variant("empty", lambda i: i.update(relative_file_paths=[]))
+    (tmp_path / "notyaml").mkdir()
+    (tmp_path / "notyaml" / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n")
+    result = run("torques", ROBOT, tmp_path / "notyaml", "-o", tmp_path / "x.csv")
+    assert result.exit_code == EXIT_BAD_INPUT and "malformed YAML" in result.output
