@@ -145,3 +145,18 @@ def test_refused_dialects_say_what_to_do(tmp_path):
                 [[t, *p] for t, p in zip(time[:5], position[:5])] + [["0.5", "x", "0.1"]], units=["s", "rad", "rad"])
     result = run("torques", ROBOT, bad, "-o", tmp_path / "z.csv")
     assert result.exit_code == EXIT_BAD_INPUT and "row 8, column 'joint1'" in result.output
+
+
+def test_nanosecond_epoch_stamps_are_exact(tmp_path):
+    """Integer ns stamps (epoch) keep every nanosecond: float64 seconds would round them to 256 ns."""
+    time, position = motion()
+    base = 1_700_000_000_123_456_789
+    stamps = base + np.round(time * 1e9).astype(np.int64) + np.arange(len(time)) % 7  # odd ns offsets
+    path = tmp_path / "ns.csv"
+    with open(path, "w") as handle:
+        handle.write("timestamp_ns,joint1,joint2\n")
+        for ns, p in zip(stamps, position):
+            handle.write(f"{ns},{float(p[0])!r},{float(p[1])!r}\n")
+    chunk = concatenate(list(read_trajectory_chunks(path, joint_names=JOINTS, chunk_rows=100)))
+    assert np.array_equal(chunk.time_ns, stamps)
+    assert np.array_equal(chunk.time, (stamps - stamps[0]) / 1e9)

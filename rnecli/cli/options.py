@@ -542,7 +542,13 @@ class RobotSource(OptionGroup):
                 raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
             return bag_robot(trajectory)
         if str(robot).lower().endswith(".xacro"):
-            return xacro_robot(robot, parse_xacro_args(self.xacro_args), self.package_paths)
+            from ..errors import InputError
+
+            try:
+                args = parse_xacro_args(self.xacro_args)
+            except InputError as error:  # a malformed option value: a usage error (exit 2), not bad input
+                raise click.BadParameter(error.message, param_hint="--xacro-arg") from None
+            return xacro_robot(robot, args, self.package_paths)
         if self.xacro_args:
             raise click.BadParameter(f"needs a .xacro ROBOT (got {robot})", param_hint="--xacro-arg")
         return RobotFile(path=Path(str(robot)), label=str(robot))
@@ -576,9 +582,17 @@ class LogReading(OptionGroup):
         from ..io import is_message_log
         from ..io.csv_dialects import parse_joint_map
 
+        from ..errors import InputError
+
         out: dict = {}
         if self.joint_maps:
-            out["joint_map"] = parse_joint_map(self.joint_maps)
+            try:
+                out["joint_map"] = parse_joint_map(self.joint_maps)
+            except InputError as error:
+                if error.source != "--map":  # a mapping file's own error: bad input, naming the file
+                    raise
+                raise click.BadParameter(f"{error.location + ': ' if error.location else ''}{error.message}",
+                                         param_hint="--map") from None
         if self.time_unit is not None:
             if is_message_log(trajectory):
                 raise click.BadParameter("only applies to CSV trajectories (bag and MCAP stamps are nanoseconds)",

@@ -155,7 +155,13 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             missing = [j for j in joints if j not in layout[quantity]]
             raise InputError(source, "header", f"has {quantity} columns but none for joint '{missing[0]}' "
                              f"(give {quantity}/<joint> for every joint, or for none)")
-    convert = pacsv.ConvertOptions(column_types={c: pa.float64() for c in used}, include_columns=used,
+    column_types = {c: pa.float64() for c in used}
+    # Nanosecond stamps are parsed as int64: float64 keeps only 256 ns of an epoch stamp, too coarse for
+    # the derivatives of a kHz log. time is then seconds since the first sample, time_ns the stamps.
+    integer_ns = bool(time_column) and dialect.time_unit == "ns" and dialect.integer_time
+    if integer_ns:
+        column_types[time_column] = pa.int64()
+    convert = pacsv.ConvertOptions(column_types=column_types, include_columns=used,
                                    strings_can_be_null=False, quoted_strings_can_be_null=False)
     block_size = min(max(1 << 16, chunk_rows * 20 * len(used)), 1 << 26)  # bytes: about a chunk
     parse = pacsv.ParseOptions(newlines_in_values=False)
@@ -190,6 +196,7 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
                 yield from table.to_batches()
 
     first_row = 2 + dialect.skip_lines  # the first data row's line number (the header is line 1)
+    time_origin = None  # integer_ns: the first stamp
     last_time = None
     carry = None  # rows read but not yet yielded: chunks are exactly ``chunk_rows`` long (the last may be shorter)
     for batch in batches():
@@ -198,7 +205,11 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             continue
         if time_column:
             time = _batch_column(batch, time_column, source, first_row)
-            if dialect.time_scale != 1.0:
+            if integer_ns:
+                stamps = time.astype(np.int64)
+                time_origin = int(stamps[0]) if time_origin is None else time_origin
+                time = (stamps - time_origin) / 1e9
+            elif dialect.time_scale != 1.0:
                 time = time * dialect.time_scale  # --time-unit ms|us|ns: seconds from here on
             check_time(time, source, first_row=first_row, column=time_column)
             if last_time is not None and not time[0] > last_time:
@@ -208,6 +219,8 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
         else:
             time = np.arange(first_row - 2, first_row - 2 + rows, dtype=float)
         series = {"time": time}
+        if integer_ns:
+            series["time_ns"] = stamps
         for quantity in QUANTITIES:
             if quantity == "position" or present[quantity]:
                 values = np.empty((rows, len(joints)))  # (T, 0) when the file has none of the joints wanted
@@ -235,7 +248,7 @@ def _trajectory_chunk(series, start, stop, joints, source, file_joints, dialect=
         values = series.get(name)
         return None if values is None else values[start:stop]
     return Trajectory(time=cut("time"), joint_names=joints, position=cut("position"), velocity=cut("velocity"),
-                      acceleration=cut("acceleration"), effort=cut("effort"), source=source,
+                      acceleration=cut("acceleration"), effort=cut("effort"), time_ns=cut("time_ns"), source=source,
                       metadata={"file_joints": file_joints, "csv_dialect": dialect})
 
 

@@ -63,6 +63,7 @@ class CsvDialect:
     time_unit: str = "s"
     time_unit_from: str | None = None
     notes: tuple[str, ...] = field(default=())
+    integer_time: bool = False  # the first sample's time is an integer literal (nanosecond stamps are exact as int64)
 
     @property
     def renamed(self) -> dict[str, str]:
@@ -83,11 +84,12 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _second_line(path) -> list[str] | None:
+def _lines_after_header(path) -> tuple[list[str] | None, list[str] | None]:
+    """The second and third rows of the file (None where it has none)."""
     with open(path, newline="", encoding="utf-8-sig") as handle:
         reader = pycsv.reader(handle)
         next(reader, None)
-        return next(reader, None)
+        return next(reader, None), next(reader, None)
 
 
 def _plotjuggler_column(name: str) -> str | None:
@@ -142,7 +144,7 @@ def interpret_csv(path, header: Sequence[str], *, time_unit: str | None = None, 
             notes.append(f"column '{header[time_at]}' read as the time")
     skip_lines = 0
     units_unit = None
-    second = _second_line(path)
+    second, third = _lines_after_header(path)
     if second is not None and len(second) == len(header):
         cells = [c.strip() for c in second]
         if any(cells) and not any(_is_number(c) for c in cells if c):
@@ -163,6 +165,10 @@ def interpret_csv(path, header: Sequence[str], *, time_unit: str | None = None, 
         unit, unit_from = found, found_from
     if unit != "s":
         notes.append(f"time in {unit} (from {unit_from}), converted to seconds")
+    first_data = third if skip_lines else second
+    integer_time = False
+    if "time" in columns and first_data is not None and len(first_data) == len(header):
+        integer_time = re.fullmatch(r"[+-]?\d+", first_data[columns.index("time")].strip()) is not None
     if len(set(columns)) != len(columns):
         seen: dict[str, int] = {}
         for k, name in enumerate(columns):
@@ -171,7 +177,7 @@ def interpret_csv(path, header: Sequence[str], *, time_unit: str | None = None, 
                                  f"'{header[seen[name]]}' does (expected each quantity of each joint once)")
             seen[name] = k
     return CsvDialect(columns=tuple(columns), original=header, skip_lines=skip_lines, time_scale=TIME_UNITS[unit],
-                      time_unit=unit, time_unit_from=unit_from, notes=tuple(notes))
+                      time_unit=unit, time_unit_from=unit_from, notes=tuple(notes), integer_time=integer_time)
 
 
 def time_step_warning(median_dt_s: float, dialect: CsvDialect | None) -> str | None:
