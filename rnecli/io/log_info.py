@@ -151,7 +151,7 @@ def _describe_log(path, kind, rosbag2) -> dict:
             try:
                 # One chunk of samples decodes the first batch of messages: every joint name in it.
                 first = next(iter(read_mcap_chunks(path, source=log, topics=joint_state_topics, stats=stats,
-                                                   chunk_rows=1, reorder_window=0.0)), None)
+                                                   chunk_rows=1)), None)
                 joints = sorted(stats.names_seen) if first is not None else []
                 if first is not None:
                     joints = list(first.joint_names) + [n for n in joints if n not in first.joint_names]
