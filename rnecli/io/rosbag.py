@@ -340,8 +340,11 @@ def open_bag(path, *, salvage: bool = False):
     if kind is None:
         p = Path(source)
         if p.is_dir():
+            inside = sorted(c.name for c in p.iterdir() if c.suffix.lower() in (".mcap", ".db3", ".bag"))
+            hint = (f"; it holds {', '.join(inside[:3])}{' …' if len(inside) > 3 else ''}: give one of those files"
+                    if inside else "")
             raise InputError(source, None, f"a folder without {METADATA}: not a rosbag2 bag (give the bag's folder, "
-                             f"its {METADATA}, a .db3, .bag or .mcap file, or a CSV)")
+                             f"its {METADATA}, a .db3, .bag or .mcap file, or a CSV){hint}")
         raise InputError(source, None, f"not a bag (expected a rosbag2 folder, its {METADATA}, .db3 or .bag)")
     if kind == "rosbag2":
         folder = _rosbag2_folder(path)
