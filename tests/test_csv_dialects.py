@@ -160,3 +160,17 @@ def test_nanosecond_epoch_stamps_are_exact(tmp_path):
     chunk = concatenate(list(read_trajectory_chunks(path, joint_names=JOINTS, chunk_rows=100)))
     assert np.array_equal(chunk.time_ns, stamps)
     assert np.array_equal(chunk.time, (stamps - stamps[0]) / 1e9)
+
+
+def test_batch_takes_map_and_time_unit(tmp_path, reference):
+    time, position = motion()
+    path = write(tmp_path / "renamed_ms.csv", ["time", "shoulder", "elbow"],
+                 [[t * 1e3, *p] for t, p in zip(time, position)])
+    out = tmp_path / "results"
+    result = run("batch", ROBOT, path, "-d", out, "-j", "1", "-q", "--map", "shoulder=joint1", "--map",
+                 "elbow=joint2", "--time-unit", "ms")
+    assert result.exit_code == 0, result.output
+    expected = concatenate(list(read_trajectory_chunks(PLAIN, joint_names=JOINTS)))
+    table = pacsv.read_csv(out / "renamed_ms.csv")
+    np.testing.assert_allclose(table.column("time").to_numpy(), expected.time, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(table.column("position/joint1").to_numpy(), expected.position[:, 0])

@@ -8,8 +8,8 @@ import click
 from .. import defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, mcap_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, LogReading, McapInput, McapOutput, TorqueModel, analysis_options, log_reading_options,
+                      mcap_options, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -30,13 +30,15 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
 @torque_model_options()
 @analysis_options(batch=True)
 @mcap_options(batch=True)
+@log_reading_options()
 @quiet_option("Print only failures (and no progress).")
 @click.pass_context
 def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_existing, quiet,
           **_):  # the torque model, analysis and MCAP values: read back as the groups' objects
     """Joint torques of ROBOT along each of many trajectory files, in parallel.
 
-    INPUTS are files, folders (their *.csv and *.mcap files) and glob patterns (quote them;
+    INPUTS are files, folders (their *.csv, *.mcap, *.db3 and *.bag files, and the rosbag2
+    folders in them; a rosbag2 folder is one input) and glob patterns (quote them;
     '**' recurses). Each input gets the same computation as 'rnecli torques' with the same
     options, written to DIR/<base name>.<format>; DIR/report.json lists every file with its
     peak |effort| per joint, the joints over their effort limit, or its error. A file that
@@ -88,9 +90,17 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
         if extension != ".mcap":
             raise click.BadParameter("applies to MCAP results (--output-format mcap)", param_hint="--output-topic")
         writer_options["output_topic"] = mcap_out.output_topic
+    read_options = {key: dict(mcap_read) for key in MESSAGE_LOG_FORMATS} if mcap_read else {}
+    reading = LogReading.from_params(ctx)
+    if reading.time_unit is not None and not any(f.lower().endswith(".csv") for f in files):
+        raise click.BadParameter("applies to CSV inputs, and there are none", param_hint="--time-unit")
+    for key, value in LogReading(joint_maps=reading.joint_maps).reader_options("x.csv").items():
+        for fmt in (".csv", *MESSAGE_LOG_FORMATS):  # --map: every format
+            read_options.setdefault(fmt, {})[key] = value
+    if reading.time_unit is not None:
+        read_options.setdefault(".csv", {})["time_unit"] = reading.time_unit
     job = batch_lib.BatchJob(robot=robot, params=model_options.params, options=options, output_dir=output_dir,
-                             extension=extension,
-                             read_options={key: mcap_read for key in MESSAGE_LOG_FORMATS} if mcap_read else {},
+                             extension=extension, read_options=read_options,
                              writer_options=writer_options, analysis=analysis.settings())
     progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
     # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.
