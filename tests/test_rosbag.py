@@ -185,6 +185,10 @@ def test_robot_from_the_bags_robot_description(bags, tmp_path):
     assert result.exit_code == 0, result.output
     assert f"robot: /robot_description of {bags['described']}" in result.output
     assert out.read_bytes() == reference.read_bytes()
+    # ROBOT given as the bag itself: the same
+    again = tmp_path / "bag_as_robot.csv"
+    assert run("torques", bags["described"], bags["described"], "-o", again, "-q").exit_code == 0
+    assert again.read_bytes() == reference.read_bytes()
 
 
 def test_bag_without_robot_description_needs_a_robot(bags, tmp_path):

@@ -541,6 +541,12 @@ class RobotSource(OptionGroup):
             if self.xacro_args:
                 raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
             return bag_robot(trajectory)
+        from ..io import is_message_log
+
+        if is_message_log(robot) and not str(robot).lower().endswith((".urdf", ".xml", ".toml", ".xacro")):
+            if self.xacro_args:
+                raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
+            return bag_robot(robot)  # ROBOT given as a bag (the trajectory's own, or another one)
         if str(robot).lower().endswith(".xacro"):
             from ..errors import InputError
 

@@ -47,9 +47,11 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     MCAP options (--topic, --time-source, ...) apply to bags too. An .mcap OUTPUT holds plain JointState messages
     (effort = computed torques) that Foxglove, PlotJuggler and `ros2 bag play` open as they are.
 
-    ROBOT may also be a .xacro (expanded with --xacro-arg NAME:=VALUE), and may be omitted when
-    TRAJECTORY is a bag or MCAP file carrying /robot_description (std_msgs/msg/String): the
-    robot is then the bag's, and the run says so ("robot: /robot_description of BAG").
+    ROBOT may also be a .xacro (expanded with --xacro-arg NAME:=VALUE), and may be omitted (or be
+    a bag itself) when TRAJECTORY is a bag or MCAP file carrying /robot_description
+    (std_msgs/msg/String): the robot is then the bag's, and the run says so on standard error
+    ("robot: /robot_description of BAG"). package:// meshes and $(find pkg) are looked up in
+    --package-path, ROS_PACKAGE_PATH and AMENT_PREFIX_PATH.
     CSV exports of other tools are read too: PlotJuggler's '__time' and
     '/joint_states/<joint>/position', a 'Time' column, a units row under the header, time in
     ms/us/ns (--time-unit); --map FILE_NAME=MODEL_NAME renames a log's joints to the robot's.
