@@ -53,3 +53,7 @@ RERUN_DECIMATE = 1  # every N-th sample of the time series
 
 # ----- MCAP results: the robot for viewers (/tf, /tf_static, /robot_description) -----
 TF_MAX_RATE = RERUN_MAX_RATE  # Hz of trajectory time, /tf messages at most (as the Rerun recording's poses)
+# ----- CSV exports of other tools -----
+TIME_UNITS = ("s", "ms", "us", "ns")  # --time-unit choices (rnecli.io.csv_dialects.TIME_UNITS: their scales)
+INFO_FORMATS = ("text", "json")  # rnecli info --format
+INFO_FORMAT = "text"

@@ -8,9 +8,8 @@ import click
 from .. import defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, McapViewer, TorqueModel, analysis_options, mcap_options,
-                      flag, mcap_viewer_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, TorqueModel, analysis_options, flag,
+                      log_reading_options, mcap_options, mcap_viewer_options, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -32,13 +31,15 @@ from .options import (Analysis, McapInput, McapOutput, McapViewer, TorqueModel, 
 @analysis_options(batch=True)
 @mcap_options(batch=True)
 @mcap_viewer_options(batch=True)
+@log_reading_options()
 @quiet_option("Print only failures (and no progress).")
 @click.pass_context
 def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_existing, quiet,
           **_):  # the torque model, analysis and MCAP values: read back as the groups' objects
     """Joint torques of ROBOT along each of many trajectory files, in parallel.
 
-    INPUTS are files, folders (their *.csv, *.mcap, *.parquet, *.feather, *.arrow files) and glob patterns (quote them;
+    INPUTS are files, folders (their *.csv, *.mcap, *.parquet, *.feather, *.arrow, *.db3 and *.bag
+    files, and the rosbag2 folders in them; a rosbag2 folder is one input) and glob patterns (quote them;
     '**' recurses). Each input gets the same computation as 'rnecli torques' with the same
     options, written to DIR/<base name>.<format>; DIR/report.json lists every file with its
     peak |effort| per joint, the joints over their effort limit, or its error. A file that
@@ -76,9 +77,11 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     # MCAP reader options go to the .mcap inputs only (a batch may mix formats); only those given,
     # so the reader's own defaults stay the defaults.
     mcap_read = mcap_in.reader_options(changed_only=True)
-    if mcap_read and not any(f.lower().endswith(".mcap") for f in files):
+    from ..io import COLUMNAR_FORMATS, MESSAGE_LOG_FORMATS, is_message_log
+
+    if mcap_read and not any(is_message_log(f) for f in files):
         raise click.UsageError("--topic, --time-source, --salvage and --reorder-window apply to .mcap inputs, "
-                               "and there are none")
+                               "and there are none (nor rosbag2, .db3 or .bag inputs)")
     writer_options = {}
     if mcap_in.absolute_time:
         if extension not in (".csv", ".parquet", ".feather"):
@@ -93,8 +96,17 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
         if extension != ".mcap":
             raise click.BadParameter("applies to MCAP results (--output-format mcap)", param_hint=flag(name))
         writer_options[name] = getattr(viewer, name)  # run_torques takes the link-pose choices from here
+    read_options = {key: dict(mcap_read) for key in MESSAGE_LOG_FORMATS} if mcap_read else {}
+    reading = LogReading.from_params(ctx)
+    if reading.time_unit is not None and not any(f.lower().endswith(".csv") for f in files):
+        raise click.BadParameter("applies to CSV inputs, and there are none", param_hint="--time-unit")
+    for key, value in LogReading(joint_maps=reading.joint_maps).reader_options("x.csv").items():
+        for fmt in (".csv", *COLUMNAR_FORMATS, *MESSAGE_LOG_FORMATS):  # --map: every format
+            read_options.setdefault(fmt, {})[key] = value
+    if reading.time_unit is not None:
+        read_options.setdefault(".csv", {})["time_unit"] = reading.time_unit
     job = batch_lib.BatchJob(robot=robot, params=model_options.params, options=options, output_dir=output_dir,
-                             extension=extension, read_options={".mcap": mcap_read} if mcap_read else {},
+                             extension=extension, read_options=read_options,
                              writer_options=writer_options, analysis=analysis.settings())
     progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
     # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.

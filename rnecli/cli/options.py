@@ -207,6 +207,12 @@ def external_wrenches(model: RobotModel, wrench_values) -> tuple:
     return tuple(external)
 
 
+def format_option(name: str, choices, default, help: str) -> Decorator:
+    """--format, declared once: its choices, default and meaning are the command's (``torques``: the
+    MCAP output's encoding; ``info``: text or JSON)."""
+    return click.option("--format", name, type=click.Choice(choices), default=default, show_default=True, help=help)
+
+
 # ----- MCAP input and output -----------------------------------------------------------------------
 
 
@@ -281,10 +287,8 @@ def mcap_options(*, batch: bool = False) -> Decorator:
     copy_input = click.option("--copy-input", is_flag=True,
                               help="MCAP output: also copy every channel of the MCAP input, for one self-contained "
                                    "file.")
-    mcap_format = click.option("--format", "mcap_format", type=click.Choice(defaults.MCAP_FORMATS),
-                               default=defaults.MCAP_FORMAT, show_default=True,
-                               help="MCAP output encoding: ROS 2 CDR (profile ros2) or JSON messages with a JSON "
-                                    "schema.")
+    mcap_format = format_option("mcap_format", defaults.MCAP_FORMATS, defaults.MCAP_FORMAT,
+                                "MCAP output encoding: ROS 2 CDR (profile ros2) or JSON messages with a JSON schema.")
     return options(topic, time_source, absolute_time, output_topic, copy_input, mcap_format, salvage, reorder_window)
 
 
@@ -530,8 +534,10 @@ class McapViewer(OptionGroup):
         for name in ("tf", "tf_max_rate", "start_time"):
             if name in self.changed and not mcap_output:
                 raise click.BadParameter("only applies to an .mcap output", param_hint=flag(name))
-        if self.start_time is not None and str(trajectory).lower().endswith(".mcap"):
-            raise click.BadParameter("an .mcap trajectory has its own time stamps, which the output keeps",
+        from ..io import is_message_log
+
+        if self.start_time is not None and is_message_log(trajectory):
+            raise click.BadParameter("an MCAP or bag trajectory has its own time stamps, which the output keeps",
                                      param_hint="--start-time")
         if "tf_max_rate" in self.changed and self.tf is False:
             raise click.BadParameter("applies only with --tf", param_hint="--tf-max-rate")
@@ -587,4 +593,115 @@ def mcap_viewer_options(*, batch: bool = False) -> Decorator:
                      help="MCAP output from a CSV/Parquet trajectory: the log time of its time 0, ISO 8601 "
                           "(2026-12-16T09:00:00Z; no zone = UTC) or seconds since the epoch [default: "
                           "1970-01-01]. Recorded in the file's rnecli metadata."),
+# ----- where the robot comes from, and how a log's names and times read ---------------------------
+
+
+@dataclass(frozen=True)
+class RobotSource(OptionGroup):
+    """Where the robot description comes from: a file (``.urdf``, ``.toml``, ``.xacro`` expanded
+    with ``xacro_args``), or the trajectory bag's ``/robot_description`` when ROBOT is omitted;
+    ``package_paths`` resolve ``package://`` and ``$(find pkg)``."""
+
+    xacro_args: tuple[str, ...] = ()
+    package_paths: tuple[str, ...] = ()
+    changed: tuple[str, ...] = ()
+
+    def open(self, robot, trajectory):
+        """The robot as a file (:class:`~rnecli.loaders.xacro.RobotFile`; close it after the run):
+        ``robot`` itself, its xacro expansion, or (``robot`` None) the bag's description."""
+        from pathlib import Path
+
+        from ..loaders.xacro import RobotFile, bag_robot, parse_xacro_args, xacro_robot
+
+        if self.package_paths:
+            # rerun's URDF loader (the recording's meshes) looks in ROS_PACKAGE_PATH only: put the
+            # --package-path folders there too, for this process.
+            import os
+
+            os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(
+                [*self.package_paths, *filter(None, os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep))])
+        if robot is None:
+            from ..io import is_message_log
+
+            if not is_message_log(trajectory):
+                raise click.UsageError(f"missing ROBOT: only a bag or MCAP file carrying /robot_description can be "
+                                       f"given alone (got {trajectory})")
+            if self.xacro_args:
+                raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
+            return bag_robot(trajectory)
+        from ..io import is_message_log
+
+        if is_message_log(robot) and not str(robot).lower().endswith((".urdf", ".xml", ".toml", ".xacro")):
+            if self.xacro_args:
+                raise click.BadParameter("needs a .xacro ROBOT", param_hint="--xacro-arg")
+            return bag_robot(robot)  # ROBOT given as a bag (the trajectory's own, or another one)
+        if str(robot).lower().endswith(".xacro"):
+            from ..errors import InputError
+
+            try:
+                args = parse_xacro_args(self.xacro_args)
+            except InputError as error:  # a malformed option value: a usage error (exit 2), not bad input
+                raise click.BadParameter(error.message, param_hint="--xacro-arg") from None
+            return xacro_robot(robot, args, self.package_paths)
+        if self.xacro_args:
+            raise click.BadParameter(f"needs a .xacro ROBOT (got {robot})", param_hint="--xacro-arg")
+        return RobotFile(path=Path(str(robot)), label=str(robot))
+
+
+def robot_source_options() -> Decorator:
+    """--xacro-arg, --package-path (:class:`RobotSource`)."""
+    return options(
+        click.option("--xacro-arg", "xacro_args", multiple=True, metavar="NAME:=VALUE",
+                     help="An argument of a .xacro ROBOT (as `xacro robot.urdf.xacro NAME:=VALUE`). Repeatable."),
+        click.option("--package-path", "package_paths", multiple=True, metavar="DIR",
+                     type=click.Path(file_okay=False),
+                     help="Where ROS packages are, for package:// meshes and xacro's $(find pkg): DIR/<pkg>, DIR "
+                          "itself, or DIR/share/<pkg>; looked in before ROS_PACKAGE_PATH and AMENT_PREFIX_PATH. "
+                          "Repeatable."),
+    )
+
+
+@dataclass(frozen=True)
+class LogReading(OptionGroup):
+    """How a trajectory's names and times are read: ``joint_maps`` (``--map``: FILE_NAME=MODEL_NAME or
+    a TOML file) for any format, ``time_unit`` for a CSV's time column."""
+
+    joint_maps: tuple[str, ...] = ()
+    time_unit: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def reader_options(self, trajectory) -> dict:
+        """The reader's keyword options (``joint_map``, ``time_unit``); --time-unit on a message log
+        (whose stamps are nanoseconds) is a usage error."""
+        from ..io import is_message_log
+        from ..io.csv_dialects import parse_joint_map
+
+        from ..errors import InputError
+
+        out: dict = {}
+        if self.joint_maps:
+            try:
+                out["joint_map"] = parse_joint_map(self.joint_maps)
+            except InputError as error:
+                if error.source != "--map":  # a mapping file's own error: bad input, naming the file
+                    raise
+                raise click.BadParameter(f"{error.location + ': ' if error.location else ''}{error.message}",
+                                         param_hint="--map") from None
+        if self.time_unit is not None:
+            if is_message_log(trajectory):
+                raise click.BadParameter("only applies to CSV trajectories (bag and MCAP stamps are nanoseconds)",
+                                         param_hint="--time-unit")
+            out["time_unit"] = self.time_unit
+        return out
+
+
+def log_reading_options() -> Decorator:
+    """--map, --time-unit (:class:`LogReading`)."""
+    return options(
+        click.option("--map", "joint_maps", multiple=True, metavar="FILE_NAME=MODEL_NAME|FILE.toml",
+                     help="The trajectory names a joint FILE_NAME, the robot MODEL_NAME (any format). Repeatable; "
+                          "or a TOML file of FILE_NAME = \"MODEL_NAME\" lines."),
+        click.option("--time-unit", type=click.Choice(defaults.TIME_UNITS), default=None,
+                     help="CSV trajectories: the unit of the time column [default: a unit the header or a units "
+                          "row names, else s; an implausible time step is a warning]."),
     )
