@@ -593,6 +593,9 @@ def mcap_viewer_options(*, batch: bool = False) -> Decorator:
                      help="MCAP output from a CSV/Parquet trajectory: the log time of its time 0, ISO 8601 "
                           "(2026-12-16T09:00:00Z; no zone = UTC) or seconds since the epoch [default: "
                           "1970-01-01]. Recorded in the file's rnecli metadata."),
+    )
+
+
 # ----- where the robot comes from, and how a log's names and times read ---------------------------
 
 
