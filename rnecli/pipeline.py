@@ -61,7 +61,8 @@ def to_model_units(model: RobotModel, trajectory: Trajectory, degrees: bool) -> 
 
 def derivative_halo(method: str, window: int) -> int:
     """Samples of context each side of a chunk so that chunked derivatives equal whole-file ones."""
-    return 1 if method == "central" else window
+    # central: the uneven-step correction of f''_i reads samples i−2 … i+2.
+    return 2 if method == "central" else window
 
 
 def with_derivatives(chunks: Iterable[Trajectory], method: str = defaults.DERIVE, *,

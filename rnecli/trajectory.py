@@ -6,7 +6,8 @@ m), and optionally velocities, accelerations and measured efforts (N·m or N).
 
 Derivatives are estimated on non-uniform time steps by one of :data:`DERIVATIVE_METHODS`:
 
-* ``central`` — second-order finite differences (3-point, non-uniform), one-sided at the ends;
+* ``central`` — second-order finite differences (3-point, non-uniform; f'' corrected for unequal
+  steps so that it stays second order on jittered timestamps), one-sided at the ends;
 * ``spline`` — the interpolating cubic spline (not-a-knot ends), differentiated;
 * ``savgol`` — Savitzky–Golay: a local least-squares polynomial over a window of samples (on a
   uniform grid exactly the classic filter; on a non-uniform one the same fit in true time).
@@ -169,6 +170,8 @@ def central_differences(time: np.ndarray, values: np.ndarray):
     # derivative of exactly 0, not ±1e-17 — which sign(q̇) in Coulomb friction would turn into ±c.
     first[1:-1] = ((h2 * h2) * (f1 - f0) + (h1 * h1) * (f2 - f1)) / denom
     second[1:-1] = 2.0 * (h2 * (f0 - f1) + h1 * (f2 - f1)) / denom
+    if T >= 4:
+        _correct_uneven_steps(t, f, h1[:, 0], h2[:, 0], second)
     # One-sided, second order: at t_0 with h1 = t_1 − t_0, h2 = t_2 − t_1, and mirrored at the end.
     a, b = t[1] - t[0], t[2] - t[1]
     first[0] = ((a + b) ** 2 * (f[1] - f[0]) - a * a * (f[2] - f[0])) / (a * b * (a + b))
@@ -184,6 +187,37 @@ def central_differences(time: np.ndarray, values: np.ndarray):
         second[0] = second[1]  # three samples: the parabola's (constant) second derivative
         second[-1] = second[-2]
     return first, second
+
+
+#: Steps that differ by at most this fraction of their sum count as equal in :func:`central_differences`
+#: (timestamps rounded to ~1e-10 relative, as k·dt is): the skipped correction is then below 1e-8·h·|f'''|.
+UNEVEN_STEP_TOLERANCE = 1e-8
+
+
+def _correct_uneven_steps(t: np.ndarray, f: np.ndarray, h1: np.ndarray, h2: np.ndarray, second: np.ndarray) -> None:
+    """Make the 3-point f''_i second order where h1 ≠ h2, in place on ``second[1:-1]`` (3.61).
+
+    Taylor expansion of the 3-point formula gives f'' + (h2 − h1)/3 · f''' + O(h²): with jittered
+    steps (h2 − h1 = O(h)) it is only first order. Subtracting (h2 − h1)/3 · f''' with f''' from the
+    cubics through the neighbouring four samples (6 × the third divided difference, accurate to O(h))
+    leaves O(h²). Where the steps are equal to rounding the correction is skipped, so uniform grids
+    give exactly the plain 3-point values (bit for bit), as before.
+    """
+    T = t.shape[0]
+    # Third divided differences f[t_k, …, t_{k+3}], k = 0 … T−4, built from differences of f.
+    d1 = (f[1:] - f[:-1]) / (t[1:] - t[:-1])[:, None]
+    d2 = (d1[1:] - d1[:-1]) / (t[2:] - t[:-2])[:, None]
+    d3 = 6.0 * (d2[1:] - d2[:-1]) / (t[3:] - t[:-3])[:, None]  # f''' of each cubic
+    # Sample i (1 … T−2) lies in the windows starting at i−2 and i−1: average those that exist.
+    third = np.empty((T - 2,) + f.shape[1:])
+    both = slice(1, T - 3)  # i = 2 … T−3
+    third[both] = 0.5 * (d3[:-1] + d3[1:])
+    third[0] = d3[0]
+    third[-1] = d3[-1]
+    uneven = np.abs(h2 - h1) > UNEVEN_STEP_TOLERANCE * (h1 + h2)
+    if uneven.any():
+        k = np.flatnonzero(uneven)
+        second[1 + k] -= ((h2[k] - h1[k]) / 3.0)[:, None] * third[k]
 
 
 def _second_derivative_weights(nodes: np.ndarray, x: float) -> np.ndarray:

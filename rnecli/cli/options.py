@@ -499,3 +499,45 @@ def performance_options() -> Decorator:
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
     )
+
+
+# ----- pictures ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Plot(OptionGroup):
+    """``--plot FILE``: a picture of the run (:mod:`rnecli.recording.plot`), PNG, SVG or one HTML page."""
+
+    plot_path: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def check(self) -> None:
+        """An extension that names no picture format is a usage error now, before any work."""
+        from pathlib import Path
+
+        if self.plot_path is None:
+            return
+        if Path(self.plot_path).suffix.lower() not in (".png", ".svg", ".html"):
+            raise click.BadParameter(f"expected a file name ending in .png, .svg or .html, got '{self.plot_path}'",
+                                     param_hint="--plot")
+        folder = Path(self.plot_path).parent
+        if not folder.is_dir():
+            raise click.BadParameter(f"folder '{folder}' does not exist", param_hint="--plot")
+
+    def plotter(self, model, *, effort_margin: float = defaults.EFFORT_MARGIN,
+                velocity_margin: float = defaults.VELOCITY_MARGIN, title: str = ""):
+        """A :class:`~rnecli.recording.plot.RunPlot` observer when --plot was given, else None."""
+        if self.plot_path is None:
+            return None
+        from ..recording.plot import RunPlot
+
+        return RunPlot(model, effort_margin=effort_margin, velocity_margin=velocity_margin, title=title)
+
+
+def plot_option() -> Decorator:
+    return click.option(
+        "--plot", "plot_path", type=click.Path(dir_okay=False), metavar="FILE.png|.svg|.html",
+        help="Also draw the run: per joint, torque over time (computed; measured and residual when the input "
+             "has effort) against the effort limit and margin, and velocity against its limit, with the samples "
+             "beyond the margin marked. .html: one self-contained page with the summary table (a CI artifact). "
+             "Long logs are drawn as their min/max envelope, in bounded memory.")

@@ -8,9 +8,9 @@ import click
 
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, warn_model
-from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
-                      analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
-                      rerun_options, retime_limit_options, torque_model_options)
+from .options import (Analysis, McapInput, McapOutput, Performance, Plot, RetimeLimits, Rerun, TorqueModel,
+                      ViewerError, analysis_options, flag, mcap_options, output_option, performance_options,
+                      plot_option, quiet_option, rerun_options, retime_limit_options, torque_model_options)
 from .retime import print_retime_summary
 
 
@@ -27,6 +27,7 @@ from .retime import print_retime_summary
 @retime_limit_options()
 @rerun_options()
 @analysis_options()
+@plot_option()
 @performance_options()
 @click.pass_context
 def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other values: read back as the groups' objects
@@ -69,6 +70,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     1 internal error. With --retime: 5 no feasible time parameterisation (nothing written).
     """
     import dataclasses
+    from pathlib import Path
 
     from ..loaders import load_robot
     from ..run import retime_path, retimed_options, run_torques
@@ -77,10 +79,13 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     model_options, limits = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx)
     mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
+    plot = Plot.from_params(ctx)
+    plot.check()
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
                        {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
-                        "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path})
+                        "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path,
+                        "--plot": plot.plot_path})
     model = load_robot(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
@@ -107,8 +112,11 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     try:
         recorder = rerun.recorder(model, robot, options)
         degrees_hint = DegreesHint(model) if not options.degrees else None
+        plotter = plot.plotter(model, effort_margin=analysis.effort_margin, velocity_margin=analysis.velocity_margin,
+                               title=f"{model.name}: {Path(str(trajectory)).name}")
         observers = [*session.observers, *([recorder] if recorder is not None else []),
-                     *([degrees_hint] if degrees_hint is not None else [])]
+                     *([degrees_hint] if degrees_hint is not None else []),
+                     *([plotter] if plotter is not None else [])]
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
                               read_options=read_options, writer_options=writer_options)
@@ -137,6 +145,8 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         click.echo(report.format(analysis.report_format), err=True)
     session.write(report_path=analysis.report_path, fit_path=analysis.fit_friction_path, robot=robot,
                   trajectory=trajectory)
+    if plotter is not None:
+        plotter.write(plot.plot_path, report=report)
     if analysis.fail_on_limit and not report.passed:
         if quiet or analysis.report_format == "json":  # the table did not list them
             from ..analysis import violation_line
