@@ -37,6 +37,8 @@ from ..streaming import Peak
 PLOT_FORMATS = (".png", ".svg", ".html")
 #: Envelope bins per series (about the plot's width in pixels at the default size).
 BINS = 1000
+#: At most about this many violation marks per plot.
+MAX_MARKS = 150
 
 # Colours: one per role, told apart by hue, lightness and line style (computed solid and dark,
 # measured dashed orange, residual thin purple; limits grey, margins dotted red).
@@ -265,7 +267,7 @@ class RunPlot:
             for handle, label in zip(*ax.get_legend_handles_labels()):
                 handles.setdefault(label, handle)
         if handles:
-            figure.legend(list(handles.values()), list(handles), loc="outside upper center",
+            figure.legend(list(handles.values()), list(handles), loc="outside lower center",
                           ncols=min(len(handles), 6), fontsize=8, frameon=False)
         axes[-1, 0].set_xlabel("time (s)")
         axes[-1, 1].set_xlabel("time (s)")
@@ -349,14 +351,15 @@ def _limits(ax, limit, margin, peak, unit, what) -> str:
     if not math.isfinite(limit) or limit <= 0:
         return f" (no {what} limit)"
     share = f"peak {100 * peak / limit:.1f} % of the ±{limit:.4g} {unit} limit"
+    near_margin = margin != 1.0 and peak >= 0.4 * margin * limit
+    if near_margin:
+        for sign in (1, -1):
+            ax.axhline(sign * margin * limit, color=MARGIN, linewidth=0.9, linestyle=":",
+                       label=f"margin ×{margin:g}" if sign > 0 else None)
     if peak < 0.4 * limit:
         return f" — {share} (limit off scale)"
     for sign in (1, -1):
-        ax.axhline(sign * limit, color=LIMIT, linewidth=1.0, linestyle="-",
-                   label="limit" if sign > 0 else None)
-        if margin != 1.0:
-            ax.axhline(sign * margin * limit, color=MARGIN, linewidth=0.9, linestyle=":",
-                       label=f"margin ×{margin:g}" if sign > 0 else None)
+        ax.axhline(sign * limit, color=LIMIT, linewidth=1.0, linestyle="-", label="limit" if sign > 0 else None)
     return f" — {share}"
 
 
@@ -368,7 +371,9 @@ def _violations(ax, t, lo, hi, threshold, gid) -> None:
         above, below = hi > threshold, lo < -threshold
     if not (above.any() or below.any()):
         return
-    (marks,) = ax.plot(np.concatenate([t[above], t[below]]), np.concatenate([hi[above], lo[below]]),
+    times, values = np.concatenate([t[above], t[below]]), np.concatenate([hi[above], lo[below]])
+    step = max(1, times.size // MAX_MARKS)  # enough marks to see where, not one per sample
+    (marks,) = ax.plot(times[::step], values[::step],
                        linestyle="none", marker="v", markersize=4, color=MARGIN, label="beyond margin × limit")
     marks.set_gid(gid)
 
