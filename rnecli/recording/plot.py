@@ -27,7 +27,6 @@ import html
 import io
 import math
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
