@@ -74,7 +74,8 @@ class Envelope:
         self._raw_count = 0
         self.t0: float | None = None
         self.width = 0.0
-        self.lo = self.hi = None  # (2·bins, n) once binned
+        self.lo: np.ndarray | None = None  # (2·bins, n) once binned
+        self.hi: np.ndarray | None = None
         self.used = 0  # bins in use
 
     @property
