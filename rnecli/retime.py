@@ -116,6 +116,13 @@ class RetimeResult:
     use_torque: bool = True
     profile: "PathProfile | None" = field(default=None, repr=False)
     effort: np.ndarray | None = field(default=None, repr=False)
+    binding: list = field(default_factory=list)  # [BindingStretch]: which limit binds where
+    peak_effort: np.ndarray | None = None  # (dof,) peak |effort| over the samples, N·m or N
+    peak_effort_time: np.ndarray | None = None  # (dof,) s, when
+
+    @property
+    def joint_names(self) -> tuple:
+        return self.trajectory.joint_names
 
     @property
     def peak_utilisation(self) -> float:
@@ -436,8 +443,8 @@ def retime(model: RobotModel, waypoints: np.ndarray, *, velocity_scale: float = 
         profile = PathProfile.from_solution(path, grid, data.sd_vec)
         times = sample_times(profile.duration, dt)
         s, sd, u, q, qd, qdd = profile.evaluate(times)
-        utilisation, peak_time, effort = _utilisation(model, times, q, qd, qdd, limits, gravity,
-                                                      external_wrenches, friction)
+        utilisation, peak_time, effort, ratios = _utilisation(model, times, q, qd, qdd, limits, gravity,
+                                                              external_wrenches, friction)
         worst = max(np.nanmax(np.append(utilisation[k], 0.0)) for k in built)
         if worst <= 1.0:
             break
@@ -445,6 +452,11 @@ def retime(model: RobotModel, waypoints: np.ndarray, *, velocity_scale: float = 
     if worst > 1.0 + tolerance:
         raise InfeasibleError("ErrGrid", "grid", f"after {MAX_REFINEMENTS} grid refinements a sample is still "
                               f"{100 * (worst - 1):.2g} % over a limit (grid of {grid.size} points)")
+    # + 0.0 turns the −0.0 of a joint at rest (ṡ = 0 times a negative p') into 0: the file says "0".
+    q, qd, qdd, effort = q + 0.0, qd + 0.0, qdd + 0.0, effort + 0.0
+    binding = binding_stretches(times, s / knots[-1], {k: ratios[k] for k in built}, model.independent_names)
+    peak = Peak(model.dof, value=0.0, time=0.0)
+    peak.update(np.abs(effort), times)
     trajectory = Trajectory(time=times, joint_names=model.independent_names, position=q, velocity=qd,
                             acceleration=qdd, source=source,
                             metadata={"retimed": True, "duration": profile.duration, "grid_size": int(grid.size)})
@@ -452,7 +464,8 @@ def retime(model: RobotModel, waypoints: np.ndarray, *, velocity_scale: float = 
     return RetimeResult(trajectory=trajectory, duration=profile.duration, grid_size=int(grid.size),
                         utilisation=utilisation, peak_time=peak_time, return_code=str(data.return_code.value),
                         waypoint_times=waypoint_times, kept_waypoints=kept_index, limits=limits,
-                        refinements=refinement, use_torque=use_torque, profile=profile, effort=effort)
+                        refinements=refinement, use_torque=use_torque, profile=profile, effort=effort,
+                        binding=binding, peak_effort=peak.value, peak_effort_time=peak.time)
 
 
 def _utilisation(model, times, q, qd, qdd, limits, gravity, external_wrenches, friction):
@@ -465,13 +478,71 @@ def _utilisation(model, times, q, qd, qdd, limits, gravity, external_wrenches, f
                                      friction=True).tau if friction else constrained)
     series = {"velocity": (qd, limits.velocity), "acceleration": (qdd, limits.acceleration),
               "torque": (constrained, limits.torque), "torque_with_viscous": (with_viscous, limits.torque)}
-    utilisation, peak_time = {}, {}
+    utilisation, peak_time, ratios = {}, {}, {}
     for kind, (values, limit) in series.items():
         peak = Peak(values.shape[1])
-        peak.update(np.abs(values) / np.where(np.isfinite(limit), limit, np.inf), times)
+        ratios[kind] = np.abs(values) / np.where(np.isfinite(limit), limit, np.inf)
+        peak.update(ratios[kind], times)
         utilisation[kind] = np.where(np.isfinite(limit), peak.value, np.nan)
         peak_time[kind] = peak.time
-    return utilisation, peak_time, with_viscous
+    return utilisation, peak_time, with_viscous, ratios
+
+
+#: A sample is "at a limit" when its largest |value|/limit is at least this (toppra is given the
+#: limits less SAFETY, and between grid points the profile dips slightly under them).
+BINDING_THRESHOLD = 0.97
+#: Stretches shorter than this fraction of the duration are folded into the one before them.
+BINDING_MIN_FRACTION = 0.01
+
+
+@dataclass(frozen=True)
+class BindingStretch:
+    """A stretch of the retimed path where one limit binds: from ``t_start`` to ``t_end`` (s), path
+    fraction ``s_start`` to ``s_end`` (0 … 1 of the chord length), ``kind`` (velocity, acceleration,
+    torque, or ``None`` where no limit is within 3 % of binding) of joint ``joint``, with its peak
+    utilisation ``peak`` (|value|/limit) over the stretch."""
+
+    t_start: float
+    t_end: float
+    s_start: float
+    s_end: float
+    kind: str | None
+    joint: str | None
+    peak: float
+
+
+def binding_stretches(times: np.ndarray, s: np.ndarray, ratios: dict, names: Sequence[str]) -> list:
+    """Which limit binds where: per sample the (kind, joint) of the largest |value|/limit among the
+    constrained ``ratios`` (kind → (T, dof)), as runs of consecutive samples; runs shorter than
+    :data:`BINDING_MIN_FRACTION` of the duration are folded into the run before them."""
+    kinds = list(ratios)
+    stacked = np.concatenate([np.nan_to_num(ratios[k], nan=0.0, posinf=0.0) for k in kinds], axis=1)
+    best = np.argmax(stacked, axis=1)
+    value = stacked[np.arange(stacked.shape[0]), best]
+    label = np.where(value >= BINDING_THRESHOLD, best, -1)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(label)) + 1])
+    ends = np.concatenate([starts[1:], [label.size]])
+    runs: list[list] = []  # [start, end, label]
+    shortest = BINDING_MIN_FRACTION * (times[-1] - times[0])
+    for a, b in zip(starts, ends):
+        lab = int(label[a])
+        if runs and (runs[-1][2] == lab or times[b - 1] - times[a] < shortest):
+            runs[-1][1] = b
+        else:
+            runs.append([a, b, lab])
+    if len(runs) > 1 and times[runs[0][1] - 1] - times[0] < shortest:  # a short first run: into the next
+        runs[1][0] = 0
+        runs.pop(0)
+    n = len(names)
+    out = []
+    for a, b, lab in runs:
+        kind = None if lab < 0 else kinds[lab // n]
+        joint = None if lab < 0 else names[lab % n]
+        peak = float(stacked[a:b, lab].max()) if lab >= 0 else float(value[a:b].max())
+        last = min(b, times.size - 1)  # the stretch ends where the next begins
+        out.append(BindingStretch(float(times[a]), float(times[last]), float(s[a]), float(s[last]), kind, joint,
+                                  peak))
+    return out
 
 
 def _infeasible(toppra, path, grid, built, data, sd_start, sd_end, knots, kept_index, model, limits, gravity,

@@ -182,6 +182,13 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
 RETIMED = "retimed (toppra)"
 
 
+def retimed_chunk(result: RetimeResult):
+    """The retimed trajectory as ``torques`` reads it back from a ``retime`` output file: with the
+    efforts the retiming computed as its effort columns, so ``torques --retime`` writes what
+    ``retime`` then ``torques`` does (their residual, measured − computed, is 0 with the same model)."""
+    return result.trajectory.replace(effort=result.effort)
+
+
 def retimed_options(options: TorqueOptions) -> TorqueOptions:
     """The torque options for a retimed trajectory: it is already in model units (radians), with
     every independent joint (those held by ``default_position`` included), and its exact q̇, q̈."""
@@ -237,9 +244,10 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
     info = retime_record(robot_path, Path(str(path_file)).name, options, settings, duration=result.duration,
                          grid_size=result.grid_size, return_code=result.return_code, params=params)
     t = result.trajectory
-    with open_result_writer(output_path, model.independent_names, quantities=("position", "velocity", "acceleration"),
-                            metadata=info) as writer:
-        # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
+    # 'effort': the torques/forces the motion needs (the model's, viscous friction included as set),
+    # as effort/<joint> columns in CSV and JointState effort in MCAP.
+    with open_result_writer(output_path, model.independent_names,
+                            quantities=("position", "velocity", "acceleration", "effort"), metadata=info) as writer:
         writer.write({"time": t.time, "position": t.position, "velocity": t.velocity,
                       "acceleration": t.acceleration, "effort": result.effort})
     write_metadata_sidecar(output_path, info)

@@ -301,7 +301,7 @@ def test_cli_retime_then_torques_equals_torques_retime(tmp_path):
     np.testing.assert_array_equal(a.effort, b.effort)
     assert chained.read_bytes() == separate.read_bytes()
     header = retimed.read_text().split("\n", 1)[0].split(",")
-    assert header[0] == "time" and header[1] == "position/arm7_joint1" and header[-1] == "acceleration/arm7_joint7"
+    assert header[0] == "time" and header[1] == "position/arm7_joint1" and header[-1] == "effort/arm7_joint7"
     assert (tmp_path / "traj.csv.meta.json").is_file()
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import click
 
 from .common import refuse_overwriting, sidecar, warn_model
-from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_option, rerun_options,
-                      retime_limit_options, torque_model_options)
+from .options import (Plot, RetimeLimits, Rerun, TorqueModel, output_option, plot_option, quiet_option,
+                      rerun_options, retime_limit_options, torque_model_options)
 
 
 @click.command("retime")
@@ -20,6 +20,7 @@ from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_opt
 @torque_model_options(path=True)
 @quiet_option("Print nothing on success.")
 @rerun_options()
+@plot_option()
 @click.pass_context
 def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: read back as the groups' objects
     """The time-optimal trajectory of ROBOT along PATH, under its joint limits (toppra).
@@ -56,8 +57,11 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
     started = time.perf_counter()
     model_options, limits, rerun = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx), Rerun.from_params(ctx)
     ctx.meta["rnecli.stdout_output"] = output == "-"
+    plot = Plot.from_params(ctx)
+    plot.check()
     refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path})
+                       {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path,
+                        "--plot": plot.plot_path})
     model = load_robot(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
@@ -72,6 +76,10 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
         print_retime_summary(model, run.result, time.perf_counter() - started)
         if output != "-":
             click.echo(f"  wrote {output}", err=True)
+    plotter = plot.plotter(model, title=f"{model.name}: {Path(path).name} retimed")
+    if plotter is not None:
+        plotter.on_chunk(run.torques())
+        plotter.write(plot.plot_path)
     if recorder is not None:
         with recorder:
             recorder.record(run.torques(), trajectory_name=Path(path).name, derivatives=RETIMED)
@@ -94,12 +102,33 @@ def print_retime_summary(model, result, elapsed) -> None:
     echo(f"  peak utilisation of each limit over the samples, % ({constrained})")
     echo("  torque: the constraint's model (rigid body, loads, Coulomb friction); +viscous: with viscous damping,")
     echo("  which the constraint excludes")
+    echo("  peak |τ|: the torque the samples need (N·m, N for a sliding joint; viscous included), and when")
     width = max(len(n) for n in model.independent_names)
-    echo(f"  {'joint':<{width}}  {'velocity':>9} {'accel':>9} {'torque':>9} {'+viscous':>9}")
+    echo(f"  {'joint':<{width}}  {'velocity':>9} {'accel':>9} {'torque':>9} {'+viscous':>9}  {'peak |τ|':>13} "
+         f"{'at s':>8}")
 
     def pct(value):
         return f"{'-':>9}" if not math.isfinite(value) else f"{100 * value:9.2f}"
     u = result.utilisation
+    prismatic = model.is_prismatic[model.independent]
     for j, name in enumerate(model.independent_names):
+        peak = ""
+        if result.peak_effort is not None and result.peak_effort_time is not None:
+            unit = "N" if prismatic[j] else "N·m"
+            peak = f"  {result.peak_effort[j]:>9.4g} {unit:<3} {result.peak_effort_time[j]:>8.4g}"
         echo(f"  {name:<{width}}  {pct(u['velocity'][j])} {pct(u['acceleration'][j])} {pct(u['torque'][j])} "
-             f"{pct(u['torque_with_viscous'][j])}")
+             f"{pct(u['torque_with_viscous'][j])}{peak}")
+    for line in binding_lines(result):
+        echo(line)
+
+
+def binding_lines(result) -> list[str]:
+    """Which limit binds along the path, one line per stretch (time, share of the path, limit, peak)."""
+    if not result.binding:
+        return []
+    lines = ["  binding limit along the path (where some sample is within 3 % of a limit):"]
+    for b in result.binding:
+        what = "no limit binding" if b.kind is None else f"{b.kind} of {b.joint}"
+        lines.append(f"    t {b.t_start:8.3f} – {b.t_end:<8.3f} s   path {100 * b.s_start:5.1f} – "
+                     f"{100 * b.s_end:5.1f} %   {what} (peak {100 * b.peak:.1f} %)")
+    return lines

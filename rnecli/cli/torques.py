@@ -73,7 +73,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     from pathlib import Path
 
     from ..loaders import load_robot
-    from ..run import retime_path, retimed_options, run_torques
+    from ..run import retime_path, retimed_chunk, retimed_options, run_torques
     from ..session import DegreesHint, TorqueAnalysis
 
     model_options, limits = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx)
@@ -102,7 +102,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         result = retime_path(model, trajectory, options, limits.settings())
         if not quiet:
             print_retime_summary(model, result, None)
-        chunks = [result.trajectory]
+        chunks = [retimed_chunk(result)]  # as `retime` writes it: with its efforts
         options = retimed_options(options)  # the retimed trajectory is in model units, with its exact q̇ and q̈
     analysis.check_outputs(output)
     session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
