@@ -13,6 +13,7 @@ DERIVE = "central"
 SAVGOL_WINDOW = 11  # samples (odd)
 SAVGOL_ORDER = 3  # polynomial degree
 FRICTION = True  # viscous and Coulomb joint friction on
+COULOMB_VELOCITY = 0.0  # rad/s (m/s); 0: Coulomb friction·sign(q̇), > 0: friction·tanh(q̇/V)
 
 # ----- streaming and performance -----
 CHUNK_SAMPLES = 65536  # samples read, computed and written at a time

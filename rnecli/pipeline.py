@@ -36,6 +36,7 @@ class TorqueOptions:
     degrees: bool = False
     default_position: Mapping[str, float] = field(default_factory=dict)  # in the input's units (see degrees)
     threads: int = defaults.THREADS  # worker processes for the dynamics (the result does not depend on it)
+    coulomb_velocity: float = defaults.COULOMB_VELOCITY  # rad/s (m/s): > 0 smooths Coulomb friction, tanh(q̇/V)
 
 
 @dataclass
@@ -130,7 +131,8 @@ def torque_chunks(model: RobotModel, chunks: Iterable[Trajectory], options: Torq
     for chunk in with_derivatives(prepared(), options.derive, window=options.window, order=options.order):
         result = inverse_dynamics(model, chunk.position, chunk.velocity, chunk.acceleration,
                                   gravity=options.gravity, external_wrenches=options.external_wrenches,
-                                  friction=options.friction, wrenches=options.wrenches, threads=options.threads)
+                                  friction=options.friction, wrenches=options.wrenches, threads=options.threads,
+                                  coulomb_velocity=options.coulomb_velocity)
         yield TorqueChunk(chunk, result)
 
 

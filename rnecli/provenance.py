@@ -53,18 +53,25 @@ class RunInfo:
     derivatives: str
     params: str | None = None
     external_wrenches: list = field(default_factory=list)
+    coulomb_velocity: float | None = None  # rad/s (m/s) of the smooth Coulomb model; None: sign(q̇)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        record = asdict(self)
+        if record["coulomb_velocity"] is None:
+            del record["coulomb_velocity"]
+        return record
 
 
 def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, params=None) -> RunInfo:
     """The provenance of one torque run; ``options`` is the run's :class:`~rnecli.pipeline.TorqueOptions`."""
-    return RunInfo(tool="rnecli", version=__version__, robot=Path(str(robot_path)).name,
+    info = RunInfo(tool="rnecli", version=__version__, robot=Path(str(robot_path)).name,
                    robot_sha256=file_sha256(robot_path), trajectory=str(trajectory_name),
                    gravity=[float(g) for g in options.gravity], friction=options.friction,
                    derivatives=derivatives, params=base_name(params),
                    external_wrenches=wrench_records(options.external_wrenches))
+    if options.coulomb_velocity > 0:  # recorded only when used: older records stay as they were
+        info.coulomb_velocity = float(options.coulomb_velocity)
+    return info
 
 
 def retime_record(robot_path, path_name: str, options, settings, *, duration: float, grid_size: int,
@@ -92,7 +99,9 @@ def options_record(options) -> dict:
             "wrenches": options.wrenches, "derive": options.derive, "window": options.window,
             "order": options.order, "degrees": options.degrees,
             "default_position": dict(options.default_position),
-            "external_wrenches": wrench_records(options.external_wrenches)}
+            "external_wrenches": wrench_records(options.external_wrenches),
+            **({"coulomb_velocity": float(options.coulomb_velocity)}
+               if options.coulomb_velocity > 0 else {})}
 
 
 def metadata_sidecar_path(output_path) -> Path:

@@ -25,6 +25,7 @@ import numpy as np
 from . import defaults
 from .analysis import (FrictionFit, ProgressObserver, ReportAccumulator, component_series, estimate_rows,
                        residual_series)
+from .analysis.noise import DerivativeNoise
 from .io.atomic import AtomicOutput
 from .provenance import base_name
 
@@ -60,12 +61,14 @@ class TorqueAnalysis:
                  fit_friction: bool = False, progress: bool = False):
         self.extra_series, self.accumulator = analysis_hooks(model, settings)
         self.fit = FrictionFit(model, options, source=trajectory) if fit_friction else None
+        # Noise of q̈ derived from positions: a warning in the summary when it matters (analysis.noise).
+        self.noise = DerivativeNoise(model, options, source=trajectory)
         self.progress = None
         if progress:
             total = estimate_rows(trajectory)
             if total:
                 self.progress = ProgressObserver(total)
-        self.observers = [o for o in (self.accumulator, self.fit, self.progress) if o is not None]
+        self.observers = [o for o in (self.accumulator, self.fit, self.progress, self.noise) if o is not None]
 
     def close(self) -> None:
         if self.progress is not None:

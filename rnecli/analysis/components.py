@@ -45,7 +45,7 @@ def torque_component(model: RobotModel, chunk, options, component: str) -> np.nd
     elif component == "coriolis":
         tau = rnea(model, q, qd, zero, gravity=none, wrenches=False)[0]  # C(q, q̇) q̇
     elif component == "friction":
-        tau = friction_torque(model, qd) if options.friction else zero
+        tau = friction_torque(model, qd, options.coulomb_velocity) if options.friction else zero
     elif component == "external":
         wrenches = options.external_wrenches  # constant loads (the pipeline refuses series)
         if not wrenches:

@@ -52,7 +52,8 @@ class FrictionFit:
         tau = chunk.result.tau
         rigid = tau
         if self.options.friction:
-            rigid = tau - joint_friction(model, traj.velocity)
+            # The friction τ was computed with (smooth Coulomb too), so that what is left is rigid-body.
+            rigid = tau - joint_friction(model, traj.velocity, self.options.coulomb_velocity)
         y = traj.effort - rigid
         qd = traj.velocity
         phi = np.stack([qd, np.sign(qd), np.ones_like(qd)], axis=2)  # (T, dof, 3)

@@ -117,6 +117,7 @@ class TorqueModel(OptionGroup):
     savgol_order: int = defaults.SAVGOL_ORDER
     degrees: bool = False
     default_positions: tuple[str, ...] = ()
+    coulomb_velocity: float = defaults.COULOMB_VELOCITY
     changed: tuple[str, ...] = ()
 
     def torque_options(self, model: RobotModel) -> TorqueOptions:
@@ -136,7 +137,8 @@ class TorqueModel(OptionGroup):
         external = external_wrenches(model, self.wrench_values)
         return TorqueOptions(gravity=tuple(self.gravity), external_wrenches=external, friction=self.friction,
                              wrenches=self.wrenches, derive=self.derive, window=self.window, order=self.savgol_order,
-                             degrees=self.degrees, default_position=parse_default_positions(self.default_positions))
+                             degrees=self.degrees, default_position=parse_default_positions(self.default_positions),
+                             coulomb_velocity=self.coulomb_velocity)
 
 
 def torque_model_options(*, path: bool = False) -> Decorator:
@@ -176,8 +178,14 @@ def torque_model_options(*, path: bool = False) -> Decorator:
                           help="Savitzky–Golay window (odd number of samples).")
     savgol_order = click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
                                 help="Savitzky–Golay polynomial degree.")
+    coulomb_velocity = click.option(
+        "--coulomb-velocity", type=click.FloatRange(min=0.0), default=defaults.COULOMB_VELOCITY, show_default=True,
+        metavar="V",
+        help="Smooth Coulomb friction: friction·tanh(q̇/V) instead of friction·sign(q̇) (V in rad/s, m/s for "
+             "sliding joints; 0 = sign). Near zero velocity, noise that flips the sign of q̇ then no longer makes "
+             "the friction jump by 2·friction. E.g. --coulomb-velocity 0.01.")
     return options(gravity, wrench, params_option(), friction, wrenches, derive, window, savgol_order, degrees,
-                   default_position)
+                   default_position, coulomb_velocity)
 
 
 def parse_default_positions(values) -> dict[str, float]:

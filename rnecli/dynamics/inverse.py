@@ -115,17 +115,26 @@ def start_workers(threads: int) -> None:
         pool.start(int(threads))
 
 
-def friction_torque(model: RobotModel, qd_full: np.ndarray) -> np.ndarray:
-    """(T, n) joint friction: viscous b_i q̇_i (3.26) plus Coulomb friction·sign(q̇_i)."""
+def friction_torque(model: RobotModel, qd_full: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
+    """(T, n) joint friction: viscous b_i q̇_i (3.26) plus Coulomb friction·sign(q̇_i), or with
+    ``coulomb_velocity`` V > 0 (rad/s or m/s) the smooth friction·tanh(q̇_i/V) (3.62)."""
     qd_full = np.asarray(qd_full, float)
-    return model.damping * qd_full + model.friction * np.sign(qd_full)
+    return model.damping * qd_full + model.friction * coulomb_shape(qd_full, coulomb_velocity)
 
 
-def joint_friction(model: RobotModel, qd: np.ndarray) -> np.ndarray:
+def coulomb_shape(qd: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
+    """sign(q̇), or tanh(q̇/V) for V = ``coulomb_velocity`` > 0 (3.62): near zero velocity, noise that
+    flips the sign of q̇ then moves the friction by ≈ 2·friction·|q̇|/V instead of 2·friction."""
+    if coulomb_velocity > 0:
+        return np.tanh(np.asarray(qd, float) / coulomb_velocity)
+    return np.sign(qd)
+
+
+def joint_friction(model: RobotModel, qd: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
     """(T, dof) friction of the independent joints at independent-joint velocities ``qd`` (T, dof): every
     moving joint's viscous and Coulomb friction (:func:`friction_torque`), a mimic joint's acting on its
     master through its multiplier."""
-    return reduce_mimic(model, friction_torque(model, expand_mimic(model, qd, derivative=True)))
+    return reduce_mimic(model, friction_torque(model, expand_mimic(model, qd, derivative=True), coulomb_velocity))
 
 
 def body_loads(model: RobotModel, wrenches: Sequence[ExternalWrench], T: int):
@@ -157,12 +166,13 @@ def _check_series(name, array, T, dof):
 
 def inverse_dynamics(model: RobotModel, q, qd, qdd, *, gravity=DEFAULT_GRAVITY,
                      external_wrenches: Sequence[ExternalWrench] = (), friction: bool = True,
-                     wrenches: bool = False, threads: int = 1) -> InverseDynamicsResult:
+                     wrenches: bool = False, threads: int = 1, coulomb_velocity: float = 0.0) -> InverseDynamicsResult:
     """Joint generalised forces along a trajectory of the independent joints.
 
     ``q``, ``qd``, ``qdd``: (T, dof) in the model's independent-joint order (rad, rad/s, rad/s²;
     m, m/s, m/s² for prismatic joints). ``gravity``: (3,) m/s², base frame.
-    ``friction``: add viscous b_i q̇_i and Coulomb friction·sign(q̇_i) (3.26).
+    ``friction``: add viscous b_i q̇_i and Coulomb friction·sign(q̇_i) (3.26); with
+    ``coulomb_velocity`` V > 0 (rad/s or m/s), the smooth Coulomb friction·tanh(q̇_i/V) (3.62).
     ``threads``: parallel workers for the dynamics (processes; same result for any number).
     Returns :class:`InverseDynamicsResult`.
     """
@@ -183,7 +193,7 @@ def inverse_dynamics(model: RobotModel, q, qd, qdd, *, gravity=DEFAULT_GRAVITY,
                                    body_force=body_force, body_moment=body_moment, wrenches=wrenches,
                                    threads=threads)
     if friction:
-        tau_full = tau_full + friction_torque(model, qd_full)
+        tau_full = tau_full + friction_torque(model, qd_full, coulomb_velocity)
     tau = reduce_mimic(model, tau_full)
     if not wrenches or force is None or moment is None:
         return InverseDynamicsResult(tau)

@@ -198,7 +198,8 @@ class RerunRecorder:
             series["measured_effort"] = trajectory.effort
             series["residual"] = trajectory.effort - chunk.result.tau
         if self.options.friction and trajectory.velocity is not None:
-            series["friction"] = joint_friction(model, trajectory.velocity[keep])
+            series["friction"] = joint_friction(model, trajectory.velocity[keep],
+                                                self.options.coulomb_velocity)
         for quantity, values in series.items():
             if values is None:
                 continue
