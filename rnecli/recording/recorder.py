@@ -10,7 +10,8 @@ Per-joint scalar series, named like the CSV output's columns: ``/position/<joint
 had measured efforts ``/measured_effort/<joint>`` and ``/residual/<joint>`` (measured − computed);
 ``/friction/<joint>`` (the friction part of the effort) when friction is on;
 ``/effort_limit/<joint>/upper`` and ``/lower`` (±limit, a constant series) when the joint has a finite
-limit. Every ``decimate``-th sample is logged (1 = all). The robot (:mod:`.scene`) is drawn at most
+limit, and ``/effort_percent/<joint>`` (100·τ/limit) for those joints. Every ``decimate``-th sample
+is logged (1 = all). The robot (:mod:`.scene`) is drawn at most
 ``max_rate`` times per second of trajectory time; the layout is :mod:`.layout`'s, the ``/summary``
 document :mod:`.summary`'s.
 
@@ -35,7 +36,7 @@ from ..model import RobotModel
 from ..pipeline import TorqueChunk, TorqueOptions
 from ..provenance import run_info
 from ..streaming import Peak
-from .layout import blueprint
+from .layout import blueprint, effort_range, limit_shown
 from .scene import RobotScene
 from .sdk import first_line, time_index
 from .summary import RecordingContents, summary_markdown
@@ -44,7 +45,7 @@ from .viewer import ViewerUnavailableError, spawn_viewer, viewer_problem
 LARGE_FILE_BYTES = 1_000_000_000  # above this, the report suggests --rerun-decimate
 #: Legend names are the joint's name, qualified where one plot shows several series of a joint.
 SERIES_QUALIFIER = {"effort": " computed", "measured_effort": " measured", "residual": " residual",
-                    "friction": " friction"}
+                    "friction": " friction", "effort_percent": " % of limit"}
 
 
 def _warn_stderr(message: str) -> None:
@@ -109,6 +110,12 @@ class RerunRecorder:
         self._independent_names = model.independent_names
         self._independent_entities = [rr.escape_entity_path_part(n) for n in model.independent_names]
         self._series_named: set[str] = set()
+        self._spawn = spawn
+        # Per joint, the smallest and largest effort-plot value logged (computed, measured, friction):
+        # the layout sent at the end sets each plot's y-range from them.
+        self._low = np.full(model.dof, np.inf)
+        self._high = np.full(model.dof, -np.inf)
+        self._peak = np.zeros(model.dof)
 
         self.rec = rr.RecordingStream(application_id)
         self.scene = RobotScene(rr, self.rec, model, self.robot_path, options, wrenches=wrenches, warn=warn)
@@ -160,9 +167,11 @@ class RerunRecorder:
             return
         if self._t0 is None:
             self._t0 = float(time[0])
-            self.rec.send_blueprint(blueprint(self._independent_entities, measured=trajectory.effort is not None,
-                                              friction=self.options.friction),
-                                    make_active=True, make_default=True)
+            self._measured = trajectory.effort is not None
+            if self._spawn:  # a live viewer gets a layout now; the final one (data ranges) at the end
+                self.rec.send_blueprint(blueprint(self._independent_entities, measured=self._measured,
+                                                  friction=self.options.friction),
+                                        make_active=True, make_default=True)
         # Scalar series: every decimate-th sample of the whole run.
         index = self._samples_seen + np.arange(T)
         keep = np.flatnonzero(index % self.decimate == 0)
@@ -200,16 +209,27 @@ class RerunRecorder:
         if self.options.friction and trajectory.velocity is not None:
             series["friction"] = joint_friction(model, trajectory.velocity[keep],
                                                 self.options.coulomb_velocity)
+        limits = model.effort_limit[model.independent]
+        if np.isfinite(limits).any():  # effort as a share of its limit: every joint on one scale
+            with np.errstate(divide="ignore", invalid="ignore"):
+                series["effort_percent"] = np.where(np.isfinite(limits), 100.0 * chunk.result.tau / limits, np.nan)
         for quantity, values in series.items():
             if values is None:
                 continue
             if quantity != "friction":
                 values = values[keep]
+            if quantity in ("effort", "measured_effort", "friction"):
+                with np.errstate(invalid="ignore"):
+                    self._low = np.fmin(self._low, np.nanmin(values, axis=0, initial=np.inf))
+                    self._high = np.fmax(self._high, np.nanmax(values, axis=0, initial=-np.inf))
+                if quantity == "effort":
+                    self._peak = np.maximum(self._peak, np.abs(values).max(axis=0))
             qualifier = SERIES_QUALIFIER.get(quantity, "")
             for k, (name, joint) in enumerate(zip(self._independent_names, self._independent_entities)):
+                if quantity == "effort_percent" and not math.isfinite(limits[k]):
+                    continue
                 self._send_scalars(f"/{quantity}/{joint}", name + qualifier, t, values[:, k])
         # Effort limits as constant series: a point at each end of every chunk's logged span.
-        limits = model.effort_limit[model.independent]
         ends = t[[0, -1]] if t.size > 1 else t
         for k, (name, joint) in enumerate(zip(self._independent_names, self._independent_entities)):
             if math.isfinite(limits[k]):
@@ -225,9 +245,22 @@ class RerunRecorder:
             series_samples=self.series_samples, decimate=self.decimate, measured=self._measured,
             wrench_scales=(self.scene.force_scale, self.scene.moment_scale) if self.wrenches else None)
 
+    def layout(self):
+        """The default layout from what was logged: per joint the y-range of the data, and the
+        ±limit only when the data come near it (:mod:`.layout`)."""
+        model = self.model
+        limits = model.effort_limit[model.independent]
+        shown = [limit_shown(float(p), float(lim)) for p, lim in zip(self._peak, limits)]
+        ranges = [effort_range(float(lo), float(hi), float(lim) if show else None)
+                  if np.isfinite(lo) and np.isfinite(hi) else None
+                  for lo, hi, lim, show in zip(self._low, self._high, limits, shown)]
+        return blueprint(self._independent_entities, measured=self._measured, friction=self.options.friction,
+                         ranges=ranges, limits=shown, percent=bool(np.isfinite(limits).any()))
+
     def finish(self, summary) -> None:
         """Write the summary document, close the recording and move the file into place."""
         rr = self._rr
+        self.rec.send_blueprint(self.layout(), make_active=True, make_default=True)
         text = summary_markdown(self.model, self.robot_path, summary, self.contents())
         self.rec.log("/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
         try:
