@@ -64,7 +64,7 @@ def blueprint(joint_entities: Sequence[str], *, measured: bool, friction: bool,
     per_joint = []
     for k, joint in enumerate(joint_entities):
         contents = [f"/effort/{joint}"]
-        overrides = {f"/effort/{joint}": style("effort")}
+        overrides: dict = {f"/effort/{joint}": style("effort")}
         if limits is None or limits[k]:
             contents.append(f"/effort_limit/{joint}/**")
             for side in ("upper", "lower"):
