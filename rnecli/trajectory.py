@@ -203,6 +203,9 @@ def _correct_uneven_steps(t: np.ndarray, f: np.ndarray, h1: np.ndarray, h2: np.n
     leaves O(h²). Where the steps are equal to rounding the correction is skipped, so uniform grids
     give exactly the plain 3-point values (bit for bit), as before.
     """
+    uneven = np.abs(h2 - h1) > UNEVEN_STEP_TOLERANCE * (h1 + h2)
+    if not uneven.any():
+        return  # uniform steps: nothing to correct (and nothing to compute)
     T = t.shape[0]
     # Third divided differences f[t_k, …, t_{k+3}], k = 0 … T−4, built from differences of f.
     d1 = (f[1:] - f[:-1]) / (t[1:] - t[:-1])[:, None]
@@ -214,10 +217,8 @@ def _correct_uneven_steps(t: np.ndarray, f: np.ndarray, h1: np.ndarray, h2: np.n
     third[both] = 0.5 * (d3[:-1] + d3[1:])
     third[0] = d3[0]
     third[-1] = d3[-1]
-    uneven = np.abs(h2 - h1) > UNEVEN_STEP_TOLERANCE * (h1 + h2)
-    if uneven.any():
-        k = np.flatnonzero(uneven)
-        second[1 + k] -= ((h2[k] - h1[k]) / 3.0)[:, None] * third[k]
+    # Steps equal to rounding get a factor of exactly 0: their values stay the plain 3-point ones.
+    second[1:-1] -= np.where(uneven, (h2 - h1) / 3.0, 0.0)[:, None] * third
 
 
 def _second_derivative_weights(nodes: np.ndarray, x: float) -> np.ndarray:
