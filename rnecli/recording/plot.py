@@ -239,13 +239,14 @@ class RunPlot:
         for j, name in enumerate(self.names):
             tu, vu = self.units(j)
             ax = axes[j, 0]
-            _band(ax, t_tau, lo_tau[:, j], hi_tau[:, j], COMPUTED, "computed τ", linewidth=1.4)
+            # Computed on top, measured under it, the residual lowest: overlapping curves stay readable.
+            _band(ax, t_tau, lo_tau[:, j], hi_tau[:, j], COMPUTED, "computed τ", linewidth=1.4, zorder=3.0)
             if self.measured is not None and self.residual is not None:
                 t_m, lo_m, hi_m = self.measured.series()
                 _band(ax, t_m, lo_m[:, j], hi_m[:, j], MEASURED, "measured", linewidth=1.1, linestyle="--")
                 t_r, lo_r, hi_r = self.residual.series()
                 _band(ax, t_r, lo_r[:, j], hi_r[:, j], RESIDUAL, "residual (measured − computed)",
-                      linewidth=0.8)
+                      linewidth=0.8, zorder=1.0)
             note = _limits(ax, self.effort_limit[j], self.effort_margin, self.peak_effort.value[j], tu, "effort")
             _violations(ax, t_tau, lo_tau[:, j], hi_tau[:, j], self.effort_margin * self.effort_limit[j],
                         f"violations-effort-{name}")
@@ -332,16 +333,17 @@ img {{ max-width: 100%; }}
 # ----- drawing helpers -------------------------------------------------------------------------
 
 
-def _band(ax, t, lo, hi, colour, label, *, linewidth=1.0, linestyle="-"):
+def _band(ax, t, lo, hi, colour, label, *, linewidth=1.0, linestyle="-", zorder=2.0):
     """A series as a line (raw samples) or, once binned, its min–max envelope filled with the
     midline drawn (a band as wide as the spread within each pixel column)."""
     if t.size == 0 or not np.isfinite(lo).any():
         return
     if np.array_equal(lo, hi, equal_nan=True):
-        ax.plot(t, lo, color=colour, linewidth=linewidth, linestyle=linestyle, label=label)
+        ax.plot(t, lo, color=colour, linewidth=linewidth, linestyle=linestyle, label=label, zorder=zorder)
         return
-    ax.fill_between(t, lo, hi, color=colour, alpha=0.35, linewidth=0)
-    ax.plot(t, 0.5 * (lo + hi), color=colour, linewidth=linewidth * 0.6, linestyle=linestyle, label=label)
+    ax.fill_between(t, lo, hi, color=colour, alpha=0.35, linewidth=0, zorder=zorder)
+    ax.plot(t, 0.5 * (lo + hi), color=colour, linewidth=linewidth * 0.6, linestyle=linestyle, label=label,
+            zorder=zorder)
 
 
 def _limits(ax, limit, margin, peak, unit, what) -> str:
