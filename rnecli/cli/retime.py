@@ -13,9 +13,9 @@ from .options import (Plot, RetimeLimits, Rerun, TorqueModel, output_option, plo
 @click.command("retime")
 @click.argument("robot", type=click.Path(dir_okay=False))
 @click.argument("path", type=click.Path(dir_okay=False))
-@output_option("Trajectory file (time, position/…, velocity/…, acceleration/… per joint); its extension chooses "
-               "the format (.csv, or .mcap: JointState messages with effort = the torques the motion needs). "
-               "'-' writes CSV to standard output.")
+@output_option("Trajectory file (time, position/…, velocity/…, acceleration/… and effort/… = the torques the "
+               "motion needs, per joint); its extension chooses the format (.csv, or .mcap: JointState messages "
+               "with effort = those torques). '-' writes CSV to standard output.")
 @retime_limit_options()
 @torque_model_options(path=True)
 @quiet_option("Print nothing on success.")
@@ -38,7 +38,8 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
                     payloads, Coulomb friction); viscous damping is excluded from the constraint
                     but included in the reported torques. Turn off with --no-torque-limits.
     Every output sample is checked against every limit with rnecli's own dynamics; the summary
-    prints the duration and the peak utilisation of each limit.
+    prints the duration, the peak utilisation of each limit, each joint's peak |τ| (N·m, N) and
+    when, and which limit binds along the path, stretch by stretch (--plot draws it all).
 
     If no trajectory satisfies the limits, nothing is written and the exit status is 5.
 
