@@ -147,7 +147,7 @@ def test_the_noise_estimates_match_the_truth():
     b = compute_torques(model, Trajectory(t, tuple(ARM), noisy), options)
     observer = DerivativeNoise(model, options)
     pieces = [Trajectory(t[s:s + 1000], tuple(ARM), noisy[s:s + 1000]) for s in range(0, t.size, 1000)]
-    for chunk in torque_chunks(model, pieces, options):  # in chunks: the estimate carries samples across edges
+    for chunk in torque_chunks(model, pieces, options):  # in chunks, as a run streams
         observer.on_chunk(chunk)
     sigma_q = observer.position_noise()
     np.testing.assert_allclose(sigma_q, 1e-4, rtol=0.1)

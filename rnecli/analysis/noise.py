@@ -8,7 +8,8 @@ with the torque uncertainty it causes and a Savitzky–Golay window that would b
 * the position noise σ_q per joint, from the high-frequency content: the fourth divided difference
   of q (24·q[t_i … t_{i+4}]·h̄⁴, h̄ the mean step of those samples) is ≈ q⁗·h⁴ for a smooth motion
   but has standard deviation √70·σ for white noise; its median |·| (robust to the few large values
-  of a jerk step) over the whole log, from a log-spaced histogram (bounded memory), gives
+  of a jerk step) over up to 8192 windows per chunk spread over the whole log, from a log-spaced
+  histogram (bounded memory), gives
   σ_q = median / (0.6745·√70)                                                                   (3.63)
 * the q̈ noise σ_q̈ = G·σ_q / h², G the derivative method's white-noise gain on a uniform grid
   (√6 for ``central``; computed for ``spline`` and ``savgol`` with their window and order)      (3.64)
@@ -39,6 +40,8 @@ _LOG_LOW, _LOG_HIGH, _BIN = -18.0, 6.0, 0.02
 _BINS = int(round((_LOG_HIGH - _LOG_LOW) / _BIN))
 #: Configurations kept for M(q), spread evenly over the run.
 _CONFIGURATIONS = 32
+#: Fourth differences evaluated per chunk (evenly spread), for the median.
+_WINDOWS = 8192
 #: std of the fourth difference of unit white noise: √(1 + 16 + 36 + 16 + 1).
 _D4_GAIN = math.sqrt(70.0)
 _MAD = 0.6744897501960817  # median |x| of a unit normal
@@ -89,10 +92,9 @@ class DerivativeNoise:
         n = model.dof
         self.counts = np.zeros((n, _BINS), dtype=np.int64)
         self.below = np.zeros(n, dtype=np.int64)  # |d4| under the histogram (exactly 0 included)
-        self._t: np.ndarray | None = None  # the last 4 samples, carried across chunk edges
-        self._q: np.ndarray | None = None
         self.configurations: list[np.ndarray] = []
         self._stride = 1
+        self._configuration_index: list[int] = []
         self.first_time = self.last_time = None
         self.samples = 0
         self.sigma_q: np.ndarray | None = None
@@ -103,29 +105,41 @@ class DerivativeNoise:
         traj = chunk.trajectory
         # Configurations for M(q) spread evenly over the whole run: every stride-th sample, the
         # stride doubling (every other one dropped) whenever more than _CONFIGURATIONS are kept.
-        index = np.arange(self.samples, self.samples + traj.n_samples)
-        for k in np.flatnonzero(index % self._stride == 0):
-            if index[k] % self._stride:  # the stride doubled since
-                continue
-            self.configurations.append(np.array(traj.position[k], float))
-            if len(self.configurations) > _CONFIGURATIONS:
-                self.configurations = self.configurations[::2]
-                self._stride *= 2
+        total = self.samples + traj.n_samples
+        while -(-total // self._stride) > _CONFIGURATIONS:  # samples 0, stride, 2·stride, … < total
+            self._stride *= 2
+        self.configurations = [c for i, c in zip(self._configuration_index, self.configurations)
+                               if i % self._stride == 0]
+        self._configuration_index = [i for i in self._configuration_index if i % self._stride == 0]
+        first = -(-self.samples // self._stride) * self._stride  # the first multiple in this chunk
+        for i in range(first, total, self._stride):
+            self._configuration_index.append(i)
+            self.configurations.append(np.array(traj.position[i - self.samples], float))
+        # Windows within each chunk (the few that straddle chunk edges are not needed for a median).
         t, q = traj.time, traj.position
-        if self._t is not None and self._q is not None:
-            t, q = np.concatenate([self._t, t]), np.concatenate([self._q, q])
         self.first_time = float(t[0]) if self.first_time is None else self.first_time
         self.last_time = float(t[-1])
         self.samples += traj.n_samples
-        self._t, self._q = t[-4:], q[-4:]
         if t.shape[0] < 5:
             return
-        # 24·q[t_i … t_{i+4}] · h̄⁴ (3.63), from successive divided differences.
-        d = q
-        for m in range(1, 5):
-            d = (d[1:] - d[:-1]) / (t[m:] - t[:-m])[:, None]
-        h = ((t[4:] - t[:-4]) / 4.0)[:, None]
-        d4 = np.abs(24.0 * d * h**4)
+        # 24·q[t_i … t_{i+4}] · h̄⁴ (3.63) at up to _WINDOWS window starts per chunk (a median needs
+        # no more; every sample would cost as much as the dynamics): the divided difference is
+        # Σ_k w_k q_{i+k} with w_k = 1/Π_{m≠k}(t_{i+k} − t_{i+m}), applied to q − q_i (Σ w_k = 0), so
+        # a joint that holds still gives exactly 0.
+        step = max(1, (t.shape[0] - 4) // _WINDOWS)
+        S = (t.shape[0] - 5) // step + 1  # windows starting at 0, step, 2·step, …
+        # Strided slices (views) rather than fancy indexing: sample i·step + k of each window.
+        tk = [t[k: k + step * (S - 1) + 1: step] for k in range(5)]
+        qk = [q[k: k + step * (S - 1) + 1: step] for k in range(5)]
+        d4 = np.zeros((S, q.shape[1]))
+        for k in range(1, 5):
+            w = np.ones(S)
+            for m in range(5):
+                if m != k:
+                    w = w * (tk[k] - tk[m])
+            d4 += (qk[k] - qk[0]) / w[:, None]
+        h = (tk[4] - tk[0]) / 4.0
+        d4 = np.abs(24.0 * d4 * (h**4)[:, None])
         with np.errstate(divide="ignore"):
             index = np.floor((np.log10(d4) - _LOG_LOW) / _BIN)
         below = ~(index >= 0)  # 0 → −inf → below

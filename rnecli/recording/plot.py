@@ -114,11 +114,11 @@ class Envelope:
         # Times are sorted, so each bin's samples are one run: reduce each run, then fold it in.
         starts = np.concatenate([[0], np.flatnonzero(np.diff(k)) + 1])
         bins = k[starts]
-        with np.errstate(invalid="ignore"):
-            lo = np.fmin.reduceat(np.where(np.isnan(values), np.inf, values), starts, axis=0)
-            hi = np.fmax.reduceat(np.where(np.isnan(values), -np.inf, values), starts, axis=0)
-        self.lo[bins] = np.minimum(self.lo[bins], lo)
-        self.hi[bins] = np.maximum(self.hi[bins], hi)
+        # fmin/fmax ignore NaN (a joint without measured effort); an all-NaN run stays ±inf = empty.
+        lo = np.fmin.reduceat(values, starts, axis=0)
+        hi = np.fmax.reduceat(values, starts, axis=0)
+        self.lo[bins] = np.fmin(self.lo[bins], lo)
+        self.hi[bins] = np.fmax(self.hi[bins], hi)
         self.used = max(self.used, int(bins[-1]) + 1)
 
     def _merge(self) -> None:
