@@ -117,6 +117,7 @@ class TorqueModel(OptionGroup):
     savgol_order: int = defaults.SAVGOL_ORDER
     degrees: bool = False
     default_positions: tuple[str, ...] = ()
+    coulomb_velocity: float = defaults.COULOMB_VELOCITY
     changed: tuple[str, ...] = ()
 
     def torque_options(self, model: RobotModel) -> TorqueOptions:
@@ -136,7 +137,8 @@ class TorqueModel(OptionGroup):
         external = external_wrenches(model, self.wrench_values)
         return TorqueOptions(gravity=tuple(self.gravity), external_wrenches=external, friction=self.friction,
                              wrenches=self.wrenches, derive=self.derive, window=self.window, order=self.savgol_order,
-                             degrees=self.degrees, default_position=parse_default_positions(self.default_positions))
+                             degrees=self.degrees, default_position=parse_default_positions(self.default_positions),
+                             coulomb_velocity=self.coulomb_velocity)
 
 
 def torque_model_options(*, path: bool = False) -> Decorator:
@@ -176,8 +178,14 @@ def torque_model_options(*, path: bool = False) -> Decorator:
                           help="Savitzky–Golay window (odd number of samples).")
     savgol_order = click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
                                 help="Savitzky–Golay polynomial degree.")
+    coulomb_velocity = click.option(
+        "--coulomb-velocity", type=click.FloatRange(min=0.0), default=defaults.COULOMB_VELOCITY, show_default=True,
+        metavar="V",
+        help="Smooth Coulomb friction: friction·tanh(q̇/V) instead of friction·sign(q̇) (V in rad/s, m/s for "
+             "sliding joints; 0 = sign). Near zero velocity, noise that flips the sign of q̇ then no longer makes "
+             "the friction jump by 2·friction. E.g. --coulomb-velocity 0.01.")
     return options(gravity, wrench, params_option(), friction, wrenches, derive, window, savgol_order, degrees,
-                   default_position)
+                   default_position, coulomb_velocity)
 
 
 def parse_default_positions(values) -> dict[str, float]:
@@ -708,3 +716,43 @@ def log_reading_options() -> Decorator:
                      help="CSV trajectories: the unit of the time column [default: a unit the header or a units "
                           "row names, else s; an implausible time step is a warning]."),
     )
+# ----- pictures ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Plot(OptionGroup):
+    """``--plot FILE``: a picture of the run (:mod:`rnecli.recording.plot`), PNG, SVG or one HTML page."""
+
+    plot_path: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def check(self) -> None:
+        """An extension that names no picture format is a usage error now, before any work."""
+        from pathlib import Path
+
+        if self.plot_path is None:
+            return
+        if Path(self.plot_path).suffix.lower() not in (".png", ".svg", ".html"):
+            raise click.BadParameter(f"expected a file name ending in .png, .svg or .html, got '{self.plot_path}'",
+                                     param_hint="--plot")
+        folder = Path(self.plot_path).parent
+        if not folder.is_dir():
+            raise click.BadParameter(f"folder '{folder}' does not exist", param_hint="--plot")
+
+    def plotter(self, model, *, effort_margin: float = defaults.EFFORT_MARGIN,
+                velocity_margin: float = defaults.VELOCITY_MARGIN, title: str = ""):
+        """A :class:`~rnecli.recording.plot.RunPlot` observer when --plot was given, else None."""
+        if self.plot_path is None:
+            return None
+        from ..recording.plot import RunPlot
+
+        return RunPlot(model, effort_margin=effort_margin, velocity_margin=velocity_margin, title=title)
+
+
+def plot_option() -> Decorator:
+    return click.option(
+        "--plot", "plot_path", type=click.Path(dir_okay=False), metavar="FILE.png|.svg|.html",
+        help="Also draw the run: per joint, torque over time (computed; measured and residual when the input "
+             "has effort) against the effort limit and margin, and velocity against its limit, with the samples "
+             "beyond the margin marked. .html: one self-contained page with the summary table (a CI artifact). "
+             "Long logs are drawn as their min/max envelope, in bounded memory.")
