@@ -4,6 +4,11 @@ Every output that records its origin (a CSV's ``.meta.json`` sidecar, an MCAP's 
 record, a Rerun recording's summary, batch's ``report.json``, ``retime``'s sidecar) takes it from here,
 so they cannot disagree. Names of files are base names (a result moved with its inputs still reads
 right); the robot file is identified by its SHA-256 as well.
+
+A torque run's record also holds what reproduces it (issue 16): the full paths and SHA-256 of the
+robot, trajectory and params files, ``--degrees``, ``--default-position``, the limit margins and the
+command line (``argv``, when run from the command line). A trajectory read from standard input has
+no path and no hash (``"-"``, null).
 """
 
 from __future__ import annotations
@@ -53,29 +58,75 @@ class RunInfo:
     derivatives: str
     params: str | None = None
     external_wrenches: list = field(default_factory=list)
+    # What reproduces the run (the fields above name it): full paths and hashes of every input,
+    # the options that change a result but are not above, and the command line.
+    robot_path: str | None = None
+    trajectory_path: str | None = None
+    trajectory_sha256: str | None = None
+    params_path: str | None = None
+    params_sha256: str | None = None
+    degrees: bool = False
+    default_position: dict = field(default_factory=dict)
+    margins: dict | None = None
+    argv: list | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, params=None) -> RunInfo:
-    """The provenance of one torque run; ``options`` is the run's :class:`~rnecli.pipeline.TorqueOptions`."""
+def full_path(path) -> str | None:
+    """The absolute path of an input file (None stays None; ``-``, standard input, stays ``-``)."""
+    if path is None or str(path) == "-":
+        return None if path is None else "-"
+    return str(Path(str(path)).absolute())
+
+
+def input_sha256(path) -> str | None:
+    """SHA-256 of an input file, or None when it is no regular file (standard input, a FIFO)."""
+    if path is None or str(path) == "-" or not Path(str(path)).is_file():
+        return None
+    return file_sha256(path)
+
+
+def command_line(argv: Sequence[str] | None = None) -> list[str]:
+    """The command line as run (``sys.argv``, program name first as ``rnecli``)."""
+    import sys
+
+    args = list(sys.argv if argv is None else argv)
+    return ["rnecli", *args[1:]]
+
+
+def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, params=None,
+             trajectory_path=None) -> RunInfo:
+    """The provenance of one torque run; ``options`` is the run's :class:`~rnecli.pipeline.TorqueOptions`.
+    ``trajectory_path``: the file read (its full path and hash are recorded; None: not a file)."""
     return RunInfo(tool="rnecli", version=__version__, robot=Path(str(robot_path)).name,
                    robot_sha256=file_sha256(robot_path), trajectory=str(trajectory_name),
                    gravity=[float(g) for g in options.gravity], friction=options.friction,
                    derivatives=derivatives, params=base_name(params),
-                   external_wrenches=wrench_records(options.external_wrenches))
+                   external_wrenches=wrench_records(options.external_wrenches),
+                   robot_path=full_path(robot_path), trajectory_path=full_path(trajectory_path),
+                   trajectory_sha256=input_sha256(trajectory_path), params_path=full_path(params),
+                   params_sha256=input_sha256(params), degrees=bool(options.degrees),
+                   default_position={k: float(v) for k, v in dict(options.default_position).items()})
 
 
 def retime_record(robot_path, path_name: str, options, settings, *, duration: float, grid_size: int,
-                  return_code: str, params=None) -> dict:
+                  return_code: str, params=None, path_file=None, record: dict | None = None) -> dict:
     """The provenance of a retimed trajectory (``rnecli retime``'s metadata): the robot, the path,
     the torque model (``options``, a :class:`~rnecli.pipeline.TorqueOptions`), toppra's outcome and
-    the retiming ``settings`` (a :class:`~rnecli.retime.RetimeOptions`), in this order."""
+    the retiming ``settings`` (a :class:`~rnecli.retime.RetimeOptions`), in this order; then what
+    reproduces it (full paths and hashes, ``path_file`` being the path file read) and ``record``
+    (e.g. ``argv``)."""
     return {"tool": "rnecli", "version": __version__, "command": "retime", "robot": base_name(robot_path),
             "robot_sha256": file_sha256(robot_path), "path": str(path_name), "params": base_name(params),
             "gravity": [float(g) for g in options.gravity], "friction": options.friction,
-            "duration": duration, "grid_size": grid_size, "toppra_return_code": return_code, **settings.record()}
+            "duration": duration, "grid_size": grid_size, "toppra_return_code": return_code, **settings.record(),
+            "robot_path": full_path(robot_path), "params_path": full_path(params),
+            "params_sha256": input_sha256(params), "degrees": bool(options.degrees),
+            "default_position": {k: float(v) for k, v in dict(options.default_position).items()},
+            "external_wrenches": wrench_records(options.external_wrenches),
+            "path_path": full_path(path_file), "path_sha256": input_sha256(path_file), **(record or {})}
 
 
 def batch_record(robot, params, output_dir, extension: str, options) -> dict:

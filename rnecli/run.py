@@ -93,14 +93,18 @@ def result_mapping(chunk: TorqueChunk) -> dict:
 def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions = TorqueOptions(), *,
                 params=None, model: RobotModel | None = None, chunks: Iterable | None = None,
                 extra_series: Sequence[ExtraSeries] = (), observers: Sequence[ChunkObserver] = (),
-                writer_options: dict | None = None, read_options: dict | None = None) -> RunSummary:
+                writer_options: dict | None = None, read_options: dict | None = None,
+                record: dict | None = None, window=None) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
     ``trajectory_path`` then only names the source). ``extra_series`` add output columns;
     ``observers`` see every result chunk, then the summary. ``writer_options``/``read_options`` go
     to the format's writer/reader. Raises :class:`InputError` on bad input; nothing is left at
-    ``output_path`` then.
+    ``output_path`` then. ``output_path=None``: a check-only run, nothing is written (the observers,
+    e.g. a report, still see every chunk). ``record``: more provenance (:class:`RunInfo` fields such as
+    ``margins`` and ``argv``) for the metadata. ``window``: a :class:`~rnecli.window.SampleWindow`
+    (time window and decimation), applied to the samples as read, before derivatives.
     """
     started = _time.perf_counter()
     if options.threads > 1:  # before the file's data fill this process (see start_workers)
@@ -112,6 +116,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         # Only the model's joints are read: other columns of the file are ignored unparsed.
         chunks = read_trajectory_chunks(trajectory_path, joint_names=model.independent_names,
                                         hold=tuple(options.default_position), **(read_options or {}))
+    if window is not None and window.selects:
+        chunks = window.apply(chunks, source=trajectory_path)
     chunks = iter(chunks)
     # Peek at the first chunk: what the input carries decides the output's columns and metadata.
     first = next(chunks, None)
@@ -134,8 +140,11 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
             if writer is None:
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
                 info = run_info(robot_path, Path(str(trajectory_path)).name, options,
-                                derivative_label(chunk, given_velocity, given_acceleration, options), params=params)
-                opened = open_result_writer(output_path, model.independent_names,
+                                derivative_label(chunk, given_velocity, given_acceleration, options), params=params,
+                                trajectory_path=trajectory_path)
+                if record:
+                    info = dataclasses.replace(info, **record)
+                opened = NoOutput() if output_path is None else open_result_writer(output_path, model.independent_names,
                                             quantities=("position", "velocity", "acceleration", "effort"),
                                             extra=tuple(e.name for e in extra_series),
                                             wrenches=options.wrenches, metadata=info.as_dict(),
@@ -161,8 +170,10 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     # The first chunk exists (checked above), so the writer opened and the figures are set.
     assert writer is not None and info is not None and t0 is not None and t_end is not None
     writer.__exit__(None, None, None)
-    write_metadata_sidecar(output_path, info.as_dict())
-    summary = RunSummary(output=str(output_path), samples=samples, duration=float(t_end - t0),
+    if output_path is not None:
+        write_metadata_sidecar(output_path, info.as_dict())
+    summary = RunSummary(output="" if output_path is None else str(output_path), samples=samples,
+                         duration=float(t_end - t0),
                          joint_names=model.independent_names, peak_abs_effort=peak.value, peak_time=peak.time,
                          info=info, elapsed=_time.perf_counter() - started)
     read_stats = first.metadata.get("read_stats")
@@ -174,6 +185,19 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     for observer in observers:
         observer.finish(summary)
     return summary
+
+
+class NoOutput:
+    """The writer of a check-only run (no ``-o``): takes every result chunk and writes nothing."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def write(self, mapping) -> None:
+        pass
 
 
 # ----- retime: a path of waypoints to a trajectory ------------------------------------------------
@@ -226,8 +250,8 @@ class RetimeRun:
 
 
 def run_retime(robot_path, path_file, output_path, options: TorqueOptions = TorqueOptions(),
-               settings: RetimeOptions = RetimeOptions(), *, params=None, model: RobotModel | None = None
-               ) -> RetimeRun:
+               settings: RetimeOptions = RetimeOptions(), *, params=None, model: RobotModel | None = None,
+               record: dict | None = None) -> RetimeRun:
     """Retime the path in ``path_file`` (see :func:`retime_path`) and write the trajectory to
     ``output_path`` (by extension: CSV with a ``.meta.json`` sidecar, or MCAP JointState messages
     whose effort is the torques the motion needs; ``-`` = CSV on standard output), atomically.
@@ -235,7 +259,8 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
     model = model or load_robot(robot_path, params)
     result = retime_path(model, path_file, options, settings)
     info = retime_record(robot_path, Path(str(path_file)).name, options, settings, duration=result.duration,
-                         grid_size=result.grid_size, return_code=result.return_code, params=params)
+                         grid_size=result.grid_size, return_code=result.return_code, params=params,
+                         path_file=path_file, record=record)
     t = result.trajectory
     with open_result_writer(output_path, model.independent_names, quantities=("position", "velocity", "acceleration"),
                             metadata=info) as writer:

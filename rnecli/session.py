@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import defaults
-from .analysis import (FrictionFit, ProgressObserver, ReportAccumulator, component_series, estimate_rows,
+from .analysis import (FrictionFit, ProgressObserver, ReportAccumulator, component_series, estimate_samples,
                        residual_series)
 from .io.atomic import AtomicOutput
 from .provenance import base_name
@@ -50,21 +50,23 @@ def analysis_hooks(model, settings: AnalysisOptions = AnalysisOptions()):
 
 class TorqueAnalysis:
     """The analysis of one torque run: report, friction fit (``fit_friction``), progress bar
-    (``progress``, on standard error; only for a CSV trajectory, whose length can be estimated).
+    (``progress``, on standard error; sized by an estimate of the trajectory's samples, from a CSV
+    file's size or an MCAP file's message counts (``topics``: the MCAP topics read), or ``total``
+    when the caller knows it; without either it shows samples and rate only).
 
     Pass :attr:`extra_series` and :attr:`observers` to ``run_torques``; afterwards :meth:`report` is
     the run's report and :meth:`write` writes it and the fit. :meth:`close` ends the progress bar
     (also after a failed run)."""
 
     def __init__(self, model, options, settings: AnalysisOptions = AnalysisOptions(), *, trajectory,
-                 fit_friction: bool = False, progress: bool = False):
+                 fit_friction: bool = False, progress: bool = False, topics=(), total: int | None = None):
         self.extra_series, self.accumulator = analysis_hooks(model, settings)
         self.fit = FrictionFit(model, options, source=trajectory) if fit_friction else None
         self.progress = None
         if progress:
-            total = estimate_rows(trajectory)
-            if total:
-                self.progress = ProgressObserver(total)
+            # total 0: the caller knows no estimate holds (e.g. a time window of the file)
+            self.progress = ProgressObserver(total if total is not None else
+                                             estimate_samples(trajectory, tuple(topics)))
         self.observers = [o for o in (self.accumulator, self.fit, self.progress) if o is not None]
 
     def close(self) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import unicodedata
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -205,15 +206,20 @@ class Report:
         return header, [[r.name, _g(r.rms), _g(r.mean), _g(r.peak_abs), _g(r.peak_time_s),
                          "-" if r.correlation is None else f"{r.correlation:.6f}"] for r in self.residuals]
 
-    def format_text(self) -> str:
+    def format_text(self, width: int | None = None) -> str:
+        """The report as text tables. ``width``: the terminal's columns; the main table then
+        keeps the columns that fit, most telling first (:data:`COLUMN_PRIORITY`), and says which
+        it left out, or stacks each joint's figures when not even three fit. None: every column."""
         header, rows = self._rows()
-        lines = [self._run_line(), *_text_table(header, rows), *self._violation_lines()]
+        lines = [self._run_line(), *fit_table(header, rows, width, COLUMN_PRIORITY), *self._violation_lines()]
         if self.residuals:
             lines.append("residuals (measured − computed effort):")
-            lines += _text_table(*self._residual_rows())
+            residual_header, residual_rows = self._residual_rows()
+            lines += fit_table(residual_header, residual_rows, width)
         if self.friction_fit:
             lines.append("friction fit (measured − rigid-body τ = damping·q̇ + friction·sign q̇ + offset):")
-            lines += _text_table(*_fit_rows(self.friction_fit))
+            fit_header, fit_rows = _fit_rows(self.friction_fit)
+            lines += fit_table(fit_header, fit_rows, width)
         return "\n".join(lines)
 
     def format_markdown(self) -> str:
@@ -226,10 +232,11 @@ class Report:
             lines += ["", "Friction fit:", "", *_markdown_table(*_fit_rows(self.friction_fit))]
         return "\n".join(lines)
 
-    def format(self, kind: str) -> str:
-        """The report as ``text``, ``markdown`` or ``json``."""
+    def format(self, kind: str, width: int | None = None) -> str:
+        """The report as ``text`` (fitted to ``width`` columns, see :meth:`format_text`), ``markdown``
+        or ``json`` (both always whole)."""
         if kind == "text":
-            return self.format_text()
+            return self.format_text(width)
         if kind == "markdown":
             return self.format_markdown()
         if kind == "json":
@@ -261,13 +268,61 @@ def _fit_rows(fits):
                      f.note or ""] for f in fits]
 
 
+#: the main table's columns in the order they are kept when the terminal is narrow (by index into
+#: :meth:`Report._rows`' header): the joint, its peak torque and its share of the limit first.
+COLUMN_PRIORITY = (0, 1, 4, 5, 7, 2, 3, 8, 6, 9, 10, 11)
+
+
+def display_width(text: str) -> int:
+    """Columns ``text`` takes on a terminal: combining marks (the dot of q̇) and zero-width
+    formatting characters take none, East Asian wide and full-width characters two."""
+    width = 0
+    for char in str(text):
+        if unicodedata.combining(char) or unicodedata.category(char) in ("Mn", "Me", "Cf"):
+            continue
+        width += 2 if unicodedata.east_asian_width(char) in ("W", "F") else 1
+    return width
+
+
+def _pad(text: str, width: int, left: bool) -> str:
+    fill = " " * max(0, width - display_width(text))
+    return text + fill if left else fill + text
+
+
 def _text_table(header, rows):
-    widths = [max(len(str(c)) for c in column) for column in zip(header, *rows)]
+    widths = [max(display_width(str(c)) for c in column) for column in zip(header, *rows)]
 
     def line(cells):
-        return "  ".join(str(c).ljust(w) if k == 0 else str(c).rjust(w)
-                         for k, (c, w) in enumerate(zip(cells, widths))).rstrip()
+        return "  ".join(_pad(str(c), w, k == 0) for k, (c, w) in enumerate(zip(cells, widths))).rstrip()
     return [line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)]
+
+
+def fit_table(header, rows, width: int | None, priority=None) -> list[str]:
+    """A text table in at most ``width`` display columns (None: no limit): the columns of
+    ``priority`` (indices, most wanted first; default left to right) that fit, in their original
+    order, with a line naming those left out; when fewer than three fit, each row stacked as
+    ``header: value`` lines under its first cell."""
+    table = _text_table(header, rows)
+    if width is None or max(display_width(line) for line in table) <= width:
+        return table
+    order = list(priority) if priority is not None else list(range(len(header)))
+    widths = [max(display_width(str(c)) for c in column) for column in zip(header, *rows)]
+    kept: list[int] = []
+    for k in order:
+        trial = sorted([*kept, k])
+        if sum(widths[i] for i in trial) + 2 * (len(trial) - 1) > width:
+            break
+        kept = trial
+    if len(kept) >= 3:
+        dropped = [header[i] for i in range(len(header)) if i not in kept]
+        note = f"(not shown for the terminal's width: {', '.join(dropped)}; --table-format markdown shows all)"
+        return [*_text_table([header[i] for i in kept], [[r[i] for i in kept] for r in rows]), note]
+    label = max(display_width(h) for h in header[1:])
+    out = []
+    for row in rows:
+        out.append(str(row[0]))
+        out += [f"  {_pad(h, label, True)}  {c}" for h, c in zip(header[1:], row[1:])]
+    return out
 
 
 def _markdown_table(header, rows):

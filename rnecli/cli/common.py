@@ -10,10 +10,22 @@ import click
 
 def warn_model(robot, model, quiet: bool) -> None:
     """The model's sanity warnings (``rnecli info`` lists them), one line each on stderr, before a run."""
+    from .. import console
+
     if quiet:
         return
     for warning in model.warnings:
-        click.echo(f"rnecli: warning: {robot}: {warning}", err=True)
+        console.warn(f"{robot}: {warning}")
+
+
+def verdict_line(command: str, violations, fail_on_limit: bool) -> str:
+    """The last line of a run, as ``batch`` ends with one: passed, or how many limits were exceeded
+    and on which joints, and what that does to the exit status."""
+    if not violations:
+        return f"{command}: PASSED: no limit exceeded"
+    where = sorted({f"{v.joint} {v.quantity}" for v in violations})
+    status = "exit status 4 (--fail-on-limit)" if fail_on_limit else "exit status 0 (no --fail-on-limit)"
+    return f"{command}: FAILED: {len(violations)} limit(s) exceeded ({', '.join(where)}); {status}"
 
 
 def refuse_overwriting(inputs: dict, outputs: dict) -> None:

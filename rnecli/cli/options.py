@@ -85,8 +85,28 @@ class OptionGroup:
 # ----- options of a command's own, declared once ---------------------------------------------------
 
 
-def output_option(help: str) -> Decorator:
-    return click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, allow_dash=True), help=help)
+def output_option(help: str, *, required: bool = True) -> Decorator:
+    """-o/--output. ``required=False``: a command that may run check-only (``torques``)."""
+    return click.option("-o", "--output", required=required, default=None,
+                        type=click.Path(dir_okay=False, allow_dash=True), help=help)
+
+
+def verbose_option() -> Decorator:
+    return click.option("-v", "--verbose", is_flag=True,
+                        help="Also say what was used from the input: the columns (or topics) read, the model joints "
+                             "matched, the columns and joints ignored.")
+
+
+def jobs_option(*, batch: bool = False) -> Decorator:
+    """-j/--jobs, the one name for parallelism. ``batch``: files in parallel (parameter ``jobs``,
+    default the number of cores); else the dynamics' worker processes (parameter ``threads``, as
+    the hidden alias --threads of :func:`performance_options` names it too)."""
+    return click.option(
+        "-j", "--jobs", "jobs" if batch else "threads", type=click.IntRange(min=1),
+        default=None if batch else defaults.THREADS, show_default=not batch, metavar="N",
+        help="Local worker processes (default: the number of cores; 1 runs in this process)." if batch else
+             "Parallel workers: the dynamics run in N processes (this one and N-1 workers sharing memory) and CSV "
+             "output is formatted on N threads; results are identical for any N. Example: -j 2 on a 2-core machine.")
 
 
 def quiet_option(help: str) -> Decorator:
@@ -117,7 +137,18 @@ class TorqueModel(OptionGroup):
     savgol_order: int = defaults.SAVGOL_ORDER
     degrees: bool = False
     default_positions: tuple[str, ...] = ()
+    wrench_on_values: tuple = ()
+    payload_values: tuple = ()
+    payload_at_values: tuple = ()
     changed: tuple[str, ...] = ()
+
+    def payloads(self) -> tuple[dict, ...]:
+        """--payload and --payload-at as ``[[payload]]`` tables (point masses; see
+        :func:`rnecli.loaders.load_robot`), in the order given: --payload first."""
+        out = [{"link": link, "mass": mass} for link, mass in self.payload_values]
+        out += [{"link": link, "mass": mass, "offset": [cx, cy, cz]}
+                for link, mass, cx, cy, cz in self.payload_at_values]
+        return tuple(out)
 
     def torque_options(self, model: RobotModel) -> TorqueOptions:
         """The library's :class:`~rnecli.pipeline.TorqueOptions`, checked against ``model`` (an
@@ -133,7 +164,8 @@ class TorqueModel(OptionGroup):
         if self.derive == "savgol" and not 2 <= self.savgol_order < self.window:
             raise click.BadParameter(f"expected 2 ≤ order < window, got {self.savgol_order}",
                                      param_hint="--savgol-order")
-        external = external_wrenches(model, self.wrench_values)
+        external = external_wrenches(model, self.wrench_values) + external_wrenches(model, self.wrench_on_values,
+                                                                                   applied=True)
         return TorqueOptions(gravity=tuple(self.gravity), external_wrenches=external, friction=self.friction,
                              wrenches=self.wrenches, derive=self.derive, window=self.window, order=self.savgol_order,
                              degrees=self.degrees, default_position=parse_default_positions(self.default_positions))
@@ -162,10 +194,24 @@ def torque_model_options(*, path: bool = False) -> Decorator:
         if path else
         "Hold a joint still at VALUE (rad or m; degrees with --degrees): for a joint missing from the trajectory; "
         "if the file has it too, VALUE wins (with a warning). Repeatable, e.g. --default-position gripper=0.02.")
+    wrench_on = click.option(
+        "--wrench-on", "wrench_on_values", multiple=True, nargs=7,
+        type=(str, float, float, float, float, float, float), metavar="LINK FX FY FZ MX MY MZ",
+        help="A constant load applied TO LINK by its environment (Pinocchio's fext sign; N, N·m; link frame, moment "
+             "about the link origin): the same as --wrench with every value negated. Repeatable.")
+    payload = click.option(
+        "--payload", "payload_values", multiple=True, nargs=2, type=(str, click.FloatRange(min=0, min_open=True)),
+        metavar="LINK MASS",
+        help="Add a point mass of MASS kg at LINK's origin (as a [[payload]] of --params without offset or inertia). "
+             "Repeatable.")
+    payload_at = click.option(
+        "--payload-at", "payload_at_values", multiple=True, nargs=5,
+        type=(str, click.FloatRange(min=0, min_open=True), float, float, float), metavar="LINK MASS CX CY CZ",
+        help="Add a point mass of MASS kg at (CX, CY, CZ) m in LINK's frame. Repeatable.")
     if path:
         params = params_option("Parameter overrides and payloads (TOML); 'acceleration' per joint sets "
                                "acceleration limits.")
-        return options(gravity, wrench, params, friction, degrees, default_position)
+        return options(gravity, wrench, wrench_on, params, payload, payload_at, friction, degrees, default_position)
     wrenches = click.option("--wrenches", is_flag=True,
                             help="Also write each joint's reaction force and moment (child link frame).")
     derive = click.option("--derive", type=click.Choice(defaults.DERIVE_METHODS), default=defaults.DERIVE,
@@ -176,8 +222,8 @@ def torque_model_options(*, path: bool = False) -> Decorator:
                           help="Savitzky–Golay window (odd number of samples).")
     savgol_order = click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
                                 help="Savitzky–Golay polynomial degree.")
-    return options(gravity, wrench, params_option(), friction, wrenches, derive, window, savgol_order, degrees,
-                   default_position)
+    return options(gravity, wrench, wrench_on, params_option(), payload, payload_at, friction, wrenches, derive, window,
+                   savgol_order, degrees, default_position)
 
 
 def parse_default_positions(values) -> dict[str, float]:
@@ -194,16 +240,19 @@ def parse_default_positions(values) -> dict[str, float]:
     return out
 
 
-def external_wrenches(model: RobotModel, wrench_values) -> tuple:
-    """The --wrench values as :class:`~rnecli.dynamics.ExternalWrench` loads (an unknown link is bad input)."""
+def external_wrenches(model: RobotModel, wrench_values, *, applied: bool = False) -> tuple:
+    """The --wrench values as :class:`~rnecli.dynamics.ExternalWrench` loads (an unknown link is bad
+    input). ``applied``: --wrench-on values, the load applied *to* the link, which is the opposite of
+    what the formulation's f_{n+1}, n_{n+1} (what the link exerts) hold: negated."""
     import numpy as np
 
     from ..dynamics import ExternalWrench
 
+    sign = -1.0 if applied else 1.0
     external = []
     for link, fx, fy, fz, mx, my, mz in wrench_values:
         model.frame(link)  # unknown link: a clear error now
-        external.append(ExternalWrench(link, np.array([fx, fy, fz]), np.array([mx, my, mz])))
+        external.append(ExternalWrench(link, sign * np.array([fx, fy, fz]), sign * np.array([mx, my, mz])))
     return tuple(external)
 
 
@@ -432,9 +481,11 @@ class Analysis(OptionGroup):
                 raise click.BadParameter(f"folder '{folder}' does not exist", param_hint=option)
 
 
-def analysis_options(*, batch: bool = False) -> Decorator:
+def analysis_options(*, batch: bool = False, retime: bool = False) -> Decorator:
     """--report … --fit-friction (:class:`Analysis`). ``batch``: the margins, --components and
-    --fail-on-limit (each file's report goes into the batch's report.json), with its own wording."""
+    --fail-on-limit (each file's report goes into the batch's report.json), with its own wording.
+    ``retime``: the report of the retimed trajectory (--report, --table-format, --fail-on-limit and
+    the margins; no components or friction fit, which need a logged motion)."""
     fail_on_limit = click.option(
         "--fail-on-limit", is_flag=True,
         help=f"Exit with status {EXIT_LIMIT_EXCEEDED} if any file exceeds an effort, velocity or position limit "
@@ -465,6 +516,8 @@ def analysis_options(*, batch: bool = False) -> Decorator:
                                 help="Fit each joint's viscous and Coulomb friction (and an offset) to measured − "
                                      "computed effort by least squares; write them as a --params TOML file ('-' = "
                                      "stdout).")
+    if retime:
+        return options(report, table_format, fail_on_limit, effort_margin, velocity_margin)
     return options(report, table_format, fail_on_limit, effort_margin, velocity_margin, components, fit_friction)
 
 
@@ -479,7 +532,18 @@ class Performance(OptionGroup):
     progress: bool | None = None  # None: only when standard error is a terminal
     threads: int = defaults.THREADS
     chunk_size: int = defaults.CHUNK_SAMPLES
+    threads_alias: int | None = None  # --threads, the hidden old name of -j/--jobs
     changed: tuple[str, ...] = ()
+
+    @classmethod
+    def from_params(cls, ctx: click.Context) -> "Performance":
+        """As :meth:`OptionGroup.from_params`, with the old --threads N folded into ``threads``
+        (-j wins when both are given)."""
+        group = super().from_params(ctx)
+        if group.threads_alias is not None and "threads" not in group.changed:
+            changed = tuple(c for c in group.changed if c != "threads_alias") + ("threads",)
+            return dataclasses.replace(group, threads=group.threads_alias, changed=changed)
+        return group
 
     def show_progress(self, quiet: bool) -> bool:
         show = self.progress if self.progress is not None else sys.stderr.isatty()
@@ -490,12 +554,45 @@ def performance_options() -> Decorator:
     return options(
         click.option("--progress/--no-progress", default=None,
                      help="Progress bar on standard error [default: only when it is a terminal, never with --quiet]."),
-        click.option("--threads", type=click.IntRange(min=1), default=defaults.THREADS, show_default=True,
-                     help="Parallel workers: the dynamics run in N processes (this one and N-1 workers sharing "
-                          "memory) and CSV output is formatted on N threads; results are identical for any N. "
-                          "Example: --threads 2 on a 2-core machine."),
+        jobs_option(),
+        click.option("--threads", "threads_alias", type=click.IntRange(min=1), default=None, hidden=True,
+                     help="The old name of -j/--jobs."),
         click.option("--chunk-size", type=click.IntRange(min=1), default=defaults.CHUNK_SAMPLES, show_default=True,
                      metavar="SAMPLES",
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
+    )
+
+
+# ----- a part of the trajectory --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Window(OptionGroup):
+    """--start, --end, --every: which samples of the trajectory are used (:class:`rnecli.window.SampleWindow`)."""
+
+    start: float | None = None
+    end: float | None = None
+    every: int = 1
+    changed: tuple[str, ...] = ()
+
+    def sample_window(self):
+        from ..window import SampleWindow
+
+        if self.start is not None and self.end is not None and self.end < self.start:
+            raise click.BadParameter(f"{self.end:g} s is before --start {self.start:g} s", param_hint="--end")
+        return SampleWindow(start=self.start, end=self.end, every=self.every)
+
+
+def window_options() -> Decorator:
+    finite = click.FloatRange(min=-1e300, max=1e300)
+    return options(
+        click.option("--start", type=finite, default=None, metavar="SECONDS",
+                     help="Use only samples at or after this time (s of the trajectory's time; an MCAP log's "
+                          "seconds from its first sample)."),
+        click.option("--end", type=finite, default=None, metavar="SECONDS",
+                     help="Use only samples at or before this time (s, as --start)."),
+        click.option("--every", type=click.IntRange(min=1), default=1, show_default=True, metavar="N",
+                     help="Use every N-th sample (of the --start/--end window), before velocities and accelerations "
+                          "are derived: a quick look at a long log."),
     )

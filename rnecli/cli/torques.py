@@ -6,20 +6,26 @@ from __future__ import annotations
 
 import click
 
+from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
-from .common import refuse_overwriting, sidecar, warn_model
+from .common import refuse_overwriting, sidecar, verdict_line, warn_model
 from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
-                      analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
-                      rerun_options, retime_limit_options, torque_model_options)
+                      Window, analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
+                      rerun_options, retime_limit_options, torque_model_options, verbose_option, window_options)
 from .retime import print_retime_summary
 
 
 @click.command()
 @click.argument("robot", type=click.Path(dir_okay=False))
-@click.argument("trajectory", type=click.Path(dir_okay=False))
-@output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output.")
+@click.argument("trajectory", type=click.Path(dir_okay=False, allow_dash=True))
+@output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output. "
+               "Without -o, a check-only run (with --fail-on-limit or --report): nothing is written but the report.",
+               required=False)
 @torque_model_options()
-@quiet_option("Print nothing on success.")
+@quiet_option("Print nothing on success (no summary, no warnings, no progress); errors and --fail-on-limit "
+              "violations still print.")
+@verbose_option()
+@window_options()
 @mcap_options()
 @click.option("--retime", is_flag=True,
               help="TRAJECTORY is a path of waypoints (positions only, any time column ignored): first make it "
@@ -29,13 +35,14 @@ from .retime import print_retime_summary
 @analysis_options()
 @performance_options()
 @click.pass_context
-def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other values: read back as the groups' objects
+def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the rest: read back as the groups' objects
     """Joint torques (N·m) and forces (N) of ROBOT along TRAJECTORY.
 
     ROBOT is a .urdf or a DH .toml. TRAJECTORY is a CSV with a 'time' column (s) and
     'position/<joint>' columns (a bare '<joint>' header also means position), optionally
     'velocity/…', 'acceleration/…' and measured 'effort/…'; columns are matched to the model by
-    joint name. Missing velocities/accelerations are derived (--derive).
+    joint name. Missing velocities/accelerations are derived (--derive). '-' reads the CSV from
+    standard input (so does a FIFO or /dev/stdin).
 
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
     sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON); joints are
@@ -60,6 +67,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
       rnecli torques arm.urdf bag.mcap -o torques.csv --absolute-time
       rnecli torques arm.urdf path.csv --retime --acceleration-limit 10 -o torques.csv
       rnecli torques arm.urdf motion.csv -o out.csv --fail-on-limit --effort-margin 0.9 --report r.json
+      rnecli torques arm.urdf motion.csv --fail-on-limit        # check only: no output file
+      rnecli torques arm.urdf log.csv -o part.csv --start 10 --end 20 --every 10
+      generate_motion | rnecli torques arm.urdf - -o torques.csv
       rnecli torques arm.urdf log.csv -o out.csv --components --fit-friction friction.toml
       rnecli torques arm.urdf motion.csv -o torques.csv --rerun motion.rrd   # then: rerun motion.rrd
 
@@ -74,22 +84,32 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     from ..run import retime_path, retimed_options, run_torques
     from ..session import DegreesHint, TorqueAnalysis
 
+    from ..analysis.usage import InputUsage
+    from ..provenance import command_line
+
+    console.configure(quiet=quiet, verbose=verbose)
     model_options, limits = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx)
     mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
+    window = Window.from_params(ctx).sample_window()
+    if output is None and not (analysis.fail_on_limit or analysis.report_path):
+        raise click.UsageError("Missing option '-o' / '--output' (only a check-only run, with --fail-on-limit or "
+                               "--report, writes no output)")
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
+                       {"-o": output, "-o (its metadata)": sidecar(output) if output else None,
+                        "--report": analysis.report_path,
                         "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path})
-    model = load_robot(robot, model_options.params)
+    model = load_robot(robot, model_options.params, payloads=model_options.payloads())
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
     options = dataclasses.replace(options, threads=performance.threads)
     read_options.setdefault("chunk_rows", performance.chunk_size)
-    if output == "-" or output.lower().endswith(".csv"):
+    if output is not None and (output == "-" or output.lower().endswith(".csv")):
         writer_options["threads"] = performance.threads  # CSV formatting threads
     chunks = None
+    total = None
     if not retime:
         if limits.changed:
             raise click.UsageError(f"{flag(limits.changed[0])} applies only with --retime")
@@ -98,20 +118,28 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         if not quiet:
             print_retime_summary(model, result, None)
         chunks = [result.trajectory]
+        total = result.trajectory.n_samples
         options = retimed_options(options)  # the retimed trajectory is in model units, with its exact q̇ and q̈
     analysis.check_outputs(output)
-    session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
-                             fit_friction=analysis.fit_friction_path is not None,
-                             progress=performance.show_progress(quiet))
+    record = {"margins": {"effort": analysis.effort_margin, "velocity": analysis.velocity_margin},
+              "argv": command_line(), **({"window": window.record()} if window.selects else {})}
     recorder = None
+    session = None
     try:
+        # The recording first: Rerun's own log lines (its URDF importer) come before the progress line.
         recorder = rerun.recorder(model, robot, options)
+        session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
+                                 fit_friction=analysis.fit_friction_path is not None,
+                                 progress=performance.show_progress(quiet), topics=mcap_in.topics,
+                                 total=total if total is not None else (0 if window.selects else None))
         degrees_hint = DegreesHint(model) if not options.degrees else None
+        usage = InputUsage(model, trajectory, default_position=options.default_position) if verbose else None
         observers = [*session.observers, *([recorder] if recorder is not None else []),
-                     *([degrees_hint] if degrees_hint is not None else [])]
+                     *([degrees_hint] if degrees_hint is not None else []), *([usage] if usage else [])]
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
-                              read_options=read_options, writer_options=writer_options)
+                              read_options=read_options, writer_options=writer_options, record=record,
+                              window=window)
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording
@@ -119,32 +147,48 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
             raise ViewerError(f"{error} (the torque output was written)") from None
         raise
     finally:
-        session.close()
-    for warning in summary.warnings if not quiet else ():
-        click.echo(f"rnecli: warning: {warning}", err=True)
-    hint = degrees_hint.message() if degrees_hint is not None and not quiet else None
+        if session is not None:
+            session.close()
+    for warning in summary.warnings:
+        console.warn(warning)
+    hint = degrees_hint.message() if degrees_hint is not None else None
     if hint:
-        click.echo(f"rnecli: warning: {trajectory}: {hint}", err=True)
-    if not quiet and analysis.report_format != "json":
-        metadata = sidecar(output)
+        console.warn(f"{trajectory}: {hint}")
+    if analysis.report_format != "json":
+        metadata = sidecar(output) if output else None
         shown = f" (metadata: {metadata})" if metadata is not None else ""
-        click.echo(f"rnecli: {model.dof} joints, derivatives: {summary.info.derivatives}; wrote "
-                   f"{'standard output' if output == '-' else output}{shown} in {summary.elapsed:.3g} s", err=True)
+        wrote = ("checked (no output written)" if output is None else
+                 f"wrote {'standard output' if output == '-' else output}{shown}")
+        console.note(f"rnecli: {model.dof} joints, derivatives: {summary.info.derivatives}; {wrote} in "
+                     f"{summary.elapsed:.3g} s")
         if recorder is not None:
-            click.echo(f"rnecli: {recorder.description()}", err=True)
+            console.note(f"rnecli: {recorder.description()}")
     report = session.report()
-    if not quiet:
-        click.echo(report.format(analysis.report_format), err=True)
+    console.note(report.format(analysis.report_format, width=table_width()))
     session.write(report_path=analysis.report_path, fit_path=analysis.fit_friction_path, robot=robot,
                   trajectory=trajectory)
+    if analysis.report_format != "json":
+        console.note(verdict_line("rnecli torques", report.violations, analysis.fail_on_limit))
     if analysis.fail_on_limit and not report.passed:
         if quiet or analysis.report_format == "json":  # the table did not list them
             from ..analysis import violation_line
 
-            click.echo(f"rnecli: {len(report.violations)} limit(s) exceeded:", err=True)
+            console.emit(f"rnecli: {len(report.violations)} limit(s) exceeded:")
             for violation in report.violations:
-                click.echo(violation_line(violation), err=True)
+                console.emit(violation_line(violation))
         ctx.exit(EXIT_LIMIT_EXCEEDED)
+
+
+def table_width() -> int | None:
+    """The columns the summary table may take: the terminal's when standard error is one (or
+    COLUMNS is set), else None (the whole table, e.g. in a CI log)."""
+    import os
+    import shutil
+    import sys
+
+    if os.environ.get("COLUMNS") or sys.stderr.isatty():
+        return shutil.get_terminal_size().columns
+    return None
 
 
 def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output) -> tuple[dict, dict]:
@@ -152,7 +196,7 @@ def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output)
     on a CSV run would be silently ignored: it is a usage error instead (unless given with its
     default value, which changes nothing)."""
     mcap_input = str(trajectory).lower().endswith(".mcap")
-    mcap_output = str(output).lower().endswith(".mcap")
+    mcap_output = output is not None and str(output).lower().endswith(".mcap")
     read_options: dict = {}
     writer_options: dict = {}
     if mcap_out.copy_input and not (mcap_input and mcap_output):

@@ -24,13 +24,20 @@ def read_description(path) -> RobotDescription:
     raise InputError(str(path), None, f"unknown robot file type '{suffix}' (expected .urdf, .xml or a DH .toml){hint}")
 
 
-def load_robot(path, params=None) -> RobotModel:
+def load_robot(path, params=None, *, payloads=()) -> RobotModel:
     """Load a robot file by its extension: ``.urdf`` (or ``.xml``) or a DH ``.toml``.
 
     ``params``: an optional parameter-override TOML file (see :mod:`rnecli.loaders.params`).
+    ``payloads``: more payloads, added after the file's, each a ``[[payload]]`` table as a dict
+    (``link``, ``mass`` kg, optional ``offset`` m and ``inertia``; see the params module), e.g. from
+    ``--payload LINK MASS [CX CY CZ]``.
     """
     description = read_description(path)
     if params is not None:
         from .params import apply_params
         description = apply_params(description, params)
+    if payloads:
+        from .params import apply_params_data
+        description = apply_params_data(description, {"payload": [dict(p) for p in payloads]}, "--payload",
+                                        payload_prefix="cli-payload")
     return build_model(description)

@@ -46,8 +46,14 @@ def _table(source, data, key):
 
 def apply_params(description: RobotDescription, path) -> RobotDescription:
     """A copy of ``description`` with the overrides and payloads of the TOML file ``path``."""
-    source = str(path)
-    data = read_toml(path)
+    return apply_params_data(description, read_toml(path), str(path))
+
+
+def apply_params_data(description: RobotDescription, data: dict, source: str, *,
+                      payload_prefix: str = "payload") -> RobotDescription:
+    """:func:`apply_params` on the TOML's content ``data`` (errors name ``source``); payload bodies
+    are named ``<payload_prefix><k>@<link>`` (the command line's ``--payload`` uses its own prefix,
+    so that its bodies and a params file's never share a name)."""
     unknown = sorted(set(data) - {"joint", "link", "payload", "acceleration"})
     if unknown:
         raise InputError(source, f"'{unknown[0]}'", "unknown key (expected [joint.NAME], [link.NAME], "
@@ -125,7 +131,7 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
             raise InputError(source, f"{where}, field 'mass'", f"expected a mass > 0 kg, got {mass}")
         offset = vector(source, where, table, "offset", 3, [0.0, 0.0, 0.0])
         inertia = vector(source, where, table, "inertia", 6, [0.0] * 6)
-        payload_name = f"payload{k}@{link_name}"
+        payload_name = f"{payload_prefix}{k}@{link_name}"
         new_links.append(LinkSpec(payload_name, mass=mass, com=offset, inertia=np.array(inertia_matrix(inertia))))
         new_joints.append(JointSpec(name=f"{payload_name}_fixed", kind="fixed", parent=link_name,
                                     child=payload_name))

@@ -22,7 +22,6 @@ exception) removes it.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 from typing import Callable
 
@@ -48,7 +47,9 @@ SERIES_QUALIFIER = {"effort": " computed", "measured_effort": " measured", "resi
 
 
 def _warn_stderr(message: str) -> None:
-    print(f"rnecli: warning: {message}", file=sys.stderr)
+    from .. import console
+
+    console.warn(message)  # the one channel: not under --quiet, never on the progress line
 
 
 def time_buckets(time: np.ndarray, t0: float, rate: float) -> np.ndarray:
