@@ -8,6 +8,9 @@ message of a run goes through it. The channel also holds the run's verbosity: un
 on. Colour: rnecli writes none itself, and :func:`colour_allowed` (standard error is a terminal and
 ``NO_COLOR`` is unset or empty, https://no-color.org) decides for the libraries that would (Rerun's
 Rust log, see :func:`quiet_rerun_log`). Cheap to import (standard library only).
+
+Only the command line calls :func:`configure` (it changes this process's environment for Rerun);
+a library user's process keeps its own settings.
 """
 
 from __future__ import annotations
@@ -60,14 +63,23 @@ def colour_allowed(stream: IO | None = None) -> bool:
     return tty and not os.environ.get("NO_COLOR")
 
 
+#: Rerun's Rust log filter when the user set none: its URDF importer's warnings (a mesh it cannot
+#: resolve) are said by rnecli itself, in its own words and through this channel (see
+#: :func:`rnecli.recording.scene.missing_meshes`), so the importer's own lines are left out.
+RERUN_LOG_FILTER = "warn,re_importer=error"
+
+
 def quiet_rerun_log(quiet: bool) -> None:
-    """Set Rerun's Rust log (its ``WARN re_importer…`` lines) before the SDK starts: the SDK reads
-    ``RUST_LOG`` (level filter) and ``RUST_LOG_STYLE`` (colour) when it is imported. ``quiet``: errors
-    only; colour only as :func:`colour_allowed` says."""
+    """Set Rerun's Rust log (its ``WARN re_importer…`` lines) before the SDK starts, which reads
+    ``RUST_LOG`` (the level filter) and ``NO_COLOR`` (its tracing log colours by default, even into
+    a pipe) when it sets up its logging. ``quiet``: errors only; otherwise :data:`RERUN_LOG_FILTER`
+    unless ``RUST_LOG`` is set. Colour: only as :func:`colour_allowed` says."""
     if quiet:
         os.environ["RUST_LOG"] = "error"
+    elif not os.environ.get("RUST_LOG"):
+        os.environ["RUST_LOG"] = RERUN_LOG_FILTER
     if not colour_allowed():
-        os.environ["RUST_LOG_STYLE"] = "never"
+        os.environ["NO_COLOR"] = "1"
     if quiet:
         import logging
 

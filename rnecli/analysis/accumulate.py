@@ -200,6 +200,11 @@ class ReportAccumulator:
 
         median = self.dt.median_ns()
         info = getattr(summary, "info", None)
+        # The run's provenance (a RunInfo, or a dict such as retime's record) goes into the report too.
+        provenance = (dict(info) if isinstance(info, dict) else
+                      info.as_dict() if info is not None and hasattr(info, "as_dict") else None)
+        if isinstance(info, dict):
+            info = None
         self.report = Report(
             robot=getattr(info, "robot", "") or "", trajectory=getattr(info, "trajectory", "") or "",
             output=getattr(summary, "output", "") or "", samples=self.samples, duration_s=float(duration),
@@ -211,5 +216,8 @@ class ReportAccumulator:
             gap_count=0 if median is None else self.dt.count_above(GAP_FACTOR * median),
             mass_moved_kg=float(self.model.mass.sum()), effort_margin=self.effort_margin,
             velocity_margin=self.velocity_margin, joints=joints, violations=violations, residuals=residuals,
-            elapsed_s=getattr(summary, "elapsed", None))
+            elapsed_s=getattr(summary, "elapsed", None), provenance=provenance)
+        if provenance is not None and not self.report.robot:
+            self.report.robot = str(provenance.get("robot") or "")
+            self.report.trajectory = str(provenance.get("trajectory") or provenance.get("path") or "")
         return self.report

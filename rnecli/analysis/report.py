@@ -133,6 +133,7 @@ class Report:
     residuals: list[ResidualReport] | None = None
     friction_fit: list[FrictionFitResult] | None = None
     elapsed_s: float | None = None
+    provenance: dict | None = None  # what the result was computed from (the output's metadata record)
 
     @property
     def passed(self) -> bool:
@@ -164,6 +165,8 @@ class Report:
         out["violations"] = body["violations"]
         out["residuals"] = body["residuals"]
         out["friction_fit"] = body["friction_fit"]
+        if self.provenance is not None:
+            out["provenance"] = self.provenance
         return clean(out)
 
     def to_json(self, indent: int | None = 2) -> str:

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import click
 
-from .. import defaults
+from .. import console, defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, mcap_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, jobs_option, mcap_options,
+                      quiet_option, torque_model_options)
 
 
 @click.command()
@@ -17,10 +17,10 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUTS...")
 @click.option("-d", "--output-dir", required=True, metavar="DIR",
               help="Folder (or fsspec URL) for the results: one per input, same base name, plus report.json.")
-@click.option("--output-format", type=click.Choice(defaults.BATCH_OUTPUT_FORMATS), default=defaults.BATCH_OUTPUT_FORMAT,
-              show_default=True, help="Format (and extension) of each result file.")
-@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
-              help="Local worker processes (default: the number of cores; 1 runs in this process).")
+@click.option("--output-format", default=defaults.BATCH_OUTPUT_FORMAT, show_default=True, metavar="EXT",
+              help="Format of each result file, named by its extension as torques -o names it (csv, mcap, or any "
+                   "other result format of this build; a leading dot is optional).")
+@jobs_option(batch=True)
 @click.option("--scheduler", metavar="ADDRESS",
               help="Run on an existing Dask distributed cluster (e.g. tcp://10.0.0.5:8786) instead of local "
                    "processes; needs pip install 'rnecli[dask]'. Inputs and outputs must be paths (or URLs) "
@@ -62,11 +62,18 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     from .. import batch as batch_lib
     from ..io import RESULT_FORMATS
 
+    console.configure(quiet=quiet)
     model_options, analysis = TorqueModel.from_params(ctx), Analysis.from_params(ctx)
     mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
-    extension = "." + output_format
+    # Every format a result file's extension can name (the registry of rnecli.io), not a list of its own.
+    extension = "." + output_format.lower().lstrip(".")
     if extension not in RESULT_FORMATS:
-        raise click.BadParameter(f"this build writes {', '.join(RESULT_FORMATS)} only", param_hint="--output-format")
+        raise click.BadParameter(f"expected one of {', '.join(f[1:] for f in RESULT_FORMATS)} (the result formats "
+                                 f"of this build), got {output_format!r}", param_hint="--output-format")
+    given = [name for name in ("payload_values", "payload_at_values") if name in model_options.changed]
+    if given:
+        raise click.BadParameter("is not a batch option (yet): put the payload in a --params file",
+                                 param_hint="--payload" if given[0] == "payload_values" else "--payload-at")
     model = batch_lib.load_model(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
@@ -108,7 +115,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
         click.echo("\n".join(batch_lib.format_table(shown)), err=True)
     for r in outcome.results:
         for warning in r.warnings:
-            click.echo(f"rnecli: warning: {r.input}: {warning}", err=True)
+            console.warn(f"{r.input}: {warning}")
     if not quiet or outcome.failed:
         click.echo(f"rnecli batch: {outcome.count(batch_lib.OK)} ok, {outcome.failed} failed, "
                    f"{outcome.count(batch_lib.SKIPPED)} skipped of {len(files)} in {outcome.elapsed:.3g} s; "

@@ -53,3 +53,15 @@ def sidecar(output):
     from ..provenance import has_sidecar, metadata_sidecar_path
 
     return metadata_sidecar_path(output) if has_sidecar(output) else None
+
+
+def table_width() -> int | None:
+    """The columns the summary table may take: the terminal's when standard error is one (or
+    COLUMNS is set), else None (the whole table, e.g. in a CI log)."""
+    import os
+    import shutil
+    import sys
+
+    if os.environ.get("COLUMNS") or sys.stderr.isatty():
+        return shutil.get_terminal_size().columns
+    return None

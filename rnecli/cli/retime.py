@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import click
 
-from .common import refuse_overwriting, sidecar, warn_model
-from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_option, rerun_options,
-                      retime_limit_options, torque_model_options)
+from .. import console
+from ..errors import EXIT_LIMIT_EXCEEDED
+from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
+from .options import (Analysis, RetimeLimits, Rerun, TorqueModel, analysis_options, output_option, quiet_option,
+                      rerun_options, retime_limit_options, torque_model_options)
 
 
 @click.command("retime")
@@ -19,6 +21,7 @@ from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_opt
 @retime_limit_options()
 @torque_model_options(path=True)
 @quiet_option("Print nothing on success.")
+@analysis_options(retime=True)
 @rerun_options()
 @click.pass_context
 def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: read back as the groups' objects
@@ -41,42 +44,86 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
 
     If no trajectory satisfies the limits, nothing is written and the exit status is 5.
 
+    The retimed trajectory's report (as `rnecli torques` prints it: peaks, RMS, % of each limit,
+    power, work; --report FILE.json, --table-format) follows, checked with --effort-margin and
+    --velocity-margin: with --fail-on-limit, a limit exceeded there (e.g. a margin below 1, or
+    viscous damping, which the constraint leaves out) gives exit status 4.
+
     \b
     Examples:
       rnecli retime arm.urdf path.csv -o traj.csv --acceleration-limit 10
       rnecli retime arm.urdf path.csv -o traj.csv --params payload.toml --effort-scale 0.8
+      rnecli retime arm.urdf path.csv -o traj.csv --acceleration-limit 10 --report r.json --fail-on-limit
       rnecli torques arm.urdf path.csv --retime --acceleration-limit 10 -o torques.csv
     """
     import time
     from pathlib import Path
 
+    from ..analysis import ReportAccumulator
     from ..loaders import load_robot
+    from ..provenance import command_line
     from ..run import RETIMED, run_retime
+    from ..session import write_text
 
+    console.configure(quiet=quiet)
     started = time.perf_counter()
     model_options, limits, rerun = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx), Rerun.from_params(ctx)
+    analysis = Analysis.from_params(ctx)
     ctx.meta["rnecli.stdout_output"] = output == "-"
     refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path})
-    model = load_robot(robot, model_options.params)
+                       {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path,
+                        "--report": analysis.report_path})
+    analysis.check_outputs(output)
+    model = load_robot(robot, model_options.params, payloads=model_options.payloads())
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     recorder = rerun.recorder(model, robot, options)  # a viewer that cannot start fails now
+    record = {"argv": command_line(), "margins": {"effort": analysis.effort_margin,
+                                                  "velocity": analysis.velocity_margin}}
     try:
-        run = run_retime(robot, path, output, options, limits.settings(), params=model_options.params, model=model)
+        run = run_retime(robot, path, output, options, limits.settings(), params=model_options.params, model=model,
+                         record=record)
     except BaseException:
         if recorder is not None:
             recorder.abort()  # no partial recording
         raise
-    if not quiet:
+    if not quiet and analysis.report_format != "json":
         print_retime_summary(model, run.result, time.perf_counter() - started)
         if output != "-":
             click.echo(f"  wrote {output}", err=True)
+    torques = run.torques()
     if recorder is not None:
         with recorder:
-            recorder.record(run.torques(), trajectory_name=Path(path).name, derivatives=RETIMED)
-        if not quiet:
-            click.echo(f"rnecli: {recorder.description()}", err=True)
+            recorder.record(torques, trajectory_name=Path(path).name, derivatives=RETIMED)
+        console.note(f"rnecli: {recorder.description()}")
+    # The retimed motion's report, as torques prints it for a trajectory (viscous damping included).
+    accumulator = ReportAccumulator(model, effort_margin=analysis.effort_margin,
+                                    velocity_margin=analysis.velocity_margin)
+    accumulator.on_chunk(torques)
+    report = accumulator.finish(RetimeSummary(info={**run.info, "trajectory": Path(path).name},
+                                              output="" if output == "-" else str(output),
+                                              elapsed=time.perf_counter() - started))
+    console.note(report.format(analysis.report_format, width=table_width()))
+    if analysis.report_path:
+        write_text(analysis.report_path, report.to_json() + "\n")
+    if analysis.report_format != "json":
+        console.note(verdict_line("rnecli retime", report.violations, analysis.fail_on_limit))
+    if analysis.fail_on_limit and not report.passed:
+        if quiet or analysis.report_format == "json":
+            from ..analysis import violation_line
+
+            console.emit(f"rnecli: {len(report.violations)} limit(s) exceeded:")
+            for violation in report.violations:
+                console.emit(violation_line(violation))
+        ctx.exit(EXIT_LIMIT_EXCEEDED)
+
+
+class RetimeSummary:
+    """What the report takes of a run's summary, for a retimed path: its provenance record
+    (``info``), the output's name and the wall time."""
+
+    def __init__(self, *, info: dict, output: str, elapsed: float):
+        self.info, self.output, self.elapsed = info, output, elapsed
 
 
 def print_retime_summary(model, result, elapsed) -> None:

@@ -8,7 +8,7 @@ import click
 
 from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
-from .common import refuse_overwriting, sidecar, verdict_line, warn_model
+from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
 from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
                       Window, analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
                       rerun_options, retime_limit_options, torque_model_options, verbose_option, window_options)
@@ -178,17 +178,6 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
                 console.emit(violation_line(violation))
         ctx.exit(EXIT_LIMIT_EXCEEDED)
 
-
-def table_width() -> int | None:
-    """The columns the summary table may take: the terminal's when standard error is one (or
-    COLUMNS is set), else None (the whole table, e.g. in a CI log)."""
-    import os
-    import shutil
-    import sys
-
-    if os.environ.get("COLUMNS") or sys.stderr.isatty():
-        return shutil.get_terminal_size().columns
-    return None
 
 
 def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output) -> tuple[dict, dict]:
