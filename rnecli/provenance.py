@@ -69,6 +69,7 @@ class RunInfo:
     default_position: dict = field(default_factory=dict)
     margins: dict | None = None
     argv: list | None = None
+    window: dict | None = None  # --start/--end/--every, when they left samples out
 
     def as_dict(self) -> dict:
         return asdict(self)
