@@ -320,7 +320,7 @@ def test_verbose_names_used_and_ignored_columns(tmp_path):
     with open(path, "w") as handle:
         handle.write("time,joint1,joint2,gripper,Comment,Temperature\n")
         for k in range(chunk.n_samples):
-            handle.write(f"{chunk.time[k]!r},{chunk.position[k, 0]!r},{chunk.position[k, 1]!r},0.01,ok,31.5\n")
+            handle.write(f"{float(chunk.time[k])!r},{float(chunk.position[k, 0])!r},{float(chunk.position[k, 1])!r},0.01,ok,31.5\n")
     result = run_cli("torques", PLANAR, path, "-o", tmp_path / "o.csv", "-v")
     assert result.exit_code == 0
     err = result.stderr
