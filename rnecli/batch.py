@@ -236,6 +236,7 @@ class BatchJob:
     :func:`rnecli.run.run_torques` unchanged: that is where other features' format options
     (MCAP topics, time source...) flow in. ``analysis``: what each file's report computes
     (:class:`rnecli.session.AnalysisOptions`: the torque components, the limit margins).
+    ``record``: more provenance for every result's metadata (the margins, the batch's command line).
     """
 
     robot: str
@@ -246,6 +247,7 @@ class BatchJob:
     read_options: dict = field(default_factory=dict)
     writer_options: dict = field(default_factory=dict)
     analysis: AnalysisOptions = AnalysisOptions()
+    record: dict = field(default_factory=dict)
 
     def output_for(self, input_path: str) -> str:
         return output_path_for(input_path, self.output_dir, self.extension)
@@ -347,7 +349,7 @@ def run_one(job: BatchJob, input_path: str) -> FileResult:
 
 
 def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, params=None,
-               shown_input=None, shown_output=None) -> FileResult:
+               shown_input=None, shown_output=None, names: dict | None = None) -> FileResult:
     from .run import run_torques
 
     robot = robot or job.robot
@@ -358,7 +360,8 @@ def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, 
     summary = run_torques(robot, input_path, output_path, job.options, params=params, model=model,
                           extra_series=extra_series, observers=[report],
                           read_options=dict(job.read_options.get(Path(str(input_path)).suffix.lower(), {})) or None,
-                          writer_options=dict(job.writer_options) or None)
+                          writer_options=dict(job.writer_options) or None,
+                          record={**job.record, **(names or {})} or None)
     peaks = [float(v) for v in summary.peak_abs_effort]
     limits = model.effort_limit[model.independent]
     analysis = report.report.to_dict()
@@ -405,8 +408,13 @@ def _run_staged(job: BatchJob, input_path: str, output_path: str) -> FileResult:
         local_in = _fetch(input_path, inputs_dir) if is_url(input_path) else input_path
         local_out = os.path.join(outputs_dir, _base_name(output_path)) if is_url(output_path) else output_path
         try:
+            # The metadata names the inputs as given (URLs), not the temporary copies (their hashes are the same).
+            given = {"robot_path": job.robot if is_url(job.robot) else None,
+                     "trajectory_path": str(input_path) if is_url(input_path) else None,
+                     "params_path": job.params if job.params and is_url(job.params) else None}
             result = _run_local(job, local_in, local_out, robot=robot, params=params,
-                                shown_input=str(input_path), shown_output=str(output_path))
+                                shown_input=str(input_path), shown_output=str(output_path),
+                                names={k: v for k, v in given.items() if v is not None})
         except InputError as error:
             # Name the files as the user gave them, not the temporary copies.
             names: dict[str | None, str | None] = {local_in: str(input_path), robot: job.robot,

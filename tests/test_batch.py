@@ -90,12 +90,34 @@ def torques_reference(tmp_path: Path, trajectory: Path, *options) -> Path:
     return out
 
 
+def same_metadata(a: dict, b: dict, *, differ=("argv",)) -> bool:
+    """Two metadata records are the same but for the command line that made each (issue 16 records
+    it: a batch's differs from a torques run's) and any other field of ``differ``."""
+    return {k: v for k, v in a.items() if k not in differ} == {k: v for k, v in b.items() if k not in differ}
+
+
 def assert_same_as_torques(tmp_path, outdir: Path, inputs, *options):
     for trajectory in inputs:
         ref = torques_reference(tmp_path, trajectory, *options)
         got = outdir / ref.name
         assert got.read_bytes() == ref.read_bytes(), trajectory
-        assert Path(str(got) + ".meta.json").read_bytes() == Path(str(ref) + ".meta.json").read_bytes()
+        assert same_metadata(json.loads(Path(str(got) + ".meta.json").read_text()),
+                             json.loads(Path(str(ref) + ".meta.json").read_text()))
+
+
+def assert_same_mcap(a: Path, b: Path):
+    """The same messages, in the same order, and the same metadata but for the command line."""
+    from mcap.reader import make_reader
+
+    def contents(path):
+        with open(path, "rb") as handle:
+            reader = make_reader(handle)
+            messages = [(c.topic, m.log_time, m.publish_time, m.data) for _, c, m in reader.iter_messages()]
+            metadata = {r.name: dict(r.metadata) for r in reader.iter_metadata()}
+        return messages, metadata
+    (ma, da), (mb, db) = contents(a), contents(b)
+    assert ma == mb
+    assert da.keys() == db.keys() and all(same_metadata(da[k], db[k]) for k in da)
 
 
 def no_partials(folder: Path):
@@ -139,7 +161,7 @@ def test_mcap_reader_options_and_mcap_output(logs, tmp_path):
         extra = ["--topic", "/joint_states"] if trajectory.suffix == ".mcap" else []
         reference = run_cli(["torques", ROBOT, trajectory, "-o", ref, "-q", "--output-topic", "/torques", *extra])
         assert reference.exit_code == 0
-        assert (out / (trajectory.stem + ".mcap")).read_bytes() == ref.read_bytes()
+        assert_same_mcap(out / (trajectory.stem + ".mcap"), ref)
     # CSV results with absolute MCAP stamps.
     out = tmp_path / "out_abs"
     assert run_cli(["batch", ROBOT, mcap_path, "-d", out, "--absolute-time"]).exit_code == 0
@@ -492,7 +514,13 @@ def test_fsspec_urls_in_and_out(logs, tmp_path):
         assert report["files"][0]["output"] == "memory://results/a_positions.csv"
         assert run_cli(["batch", ROBOT, logs / "a_positions.csv", "-d", out, "-j", 1]).exit_code == 0
         assert fs.cat_file("/results/a_positions.csv") == (out / "a_positions.csv").read_bytes()
-        assert fs.cat_file("/results/a_positions.csv.meta.json") == (out / "a_positions.csv.meta.json").read_bytes()
+        # the same but for where the inputs were (URLs there, local paths here) and the command line
+        assert same_metadata(json.loads(fs.cat_file("/results/a_positions.csv.meta.json")),
+                             json.loads((out / "a_positions.csv.meta.json").read_text()),
+                             differ=("argv", "robot_path", "trajectory_path"))
+        remote = json.loads(fs.cat_file("/results/a_positions.csv.meta.json"))
+        assert remote["robot_path"] == "memory://robots/arm7.urdf"
+        assert remote["trajectory_path"].startswith("memory://") and remote["trajectory_path"].endswith("a_positions.csv")
         result = run_cli(["batch", "memory://robots/arm7.urdf", "memory://logs/a_positions.csv",
                           "-d", "memory://results", "--skip-existing"])
         assert result.exit_code == 0

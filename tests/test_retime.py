@@ -372,14 +372,20 @@ def test_library_retime_writes_the_trajectory_and_its_metadata(tmp_path):
     assert list(meta) == ["tool", "version", "command", "robot", "robot_sha256", "path", "params", "gravity",
                           "friction", "duration", "grid_size", "toppra_return_code", "velocity_scale",
                           "acceleration_limit", "effort_scale", "torque_limits", "dt", "start_velocity",
-                          "end_velocity"]
+                          "end_velocity",
+                          # what reproduces it (issue 16): full paths and hashes, degrees, default positions, loads
+                          "robot_path", "params_path", "params_sha256", "degrees", "default_position",
+                          "external_wrenches", "path_path", "path_sha256"]
     assert meta["robot_sha256"] == file_sha256(robot) and meta["acceleration_limit"] == 10.0
     assert meta["duration"] == done.result.duration
     cli_out = tmp_path / "cli" / "traj.csv"
     cli_out.parent.mkdir()
     assert run_cli("retime", robot, path, "-o", cli_out, "--acceleration-limit", "10", "-q").exit_code == 0
     assert out.read_bytes() == cli_out.read_bytes()
-    assert (out.parent / "traj.csv.meta.json").read_bytes() == (cli_out.parent / "traj.csv.meta.json").read_bytes()
+    # the same metadata, but for what only the command line knows (issue 16): its argv and the margins
+    cli_meta = json.loads((cli_out.parent / "traj.csv.meta.json").read_text())
+    assert cli_meta["argv"][:2] == ["rnecli", "retime"] and cli_meta["margins"] == {"effort": 1.0, "velocity": 1.0}
+    assert {k: v for k, v in cli_meta.items() if k not in ("argv", "margins")} == meta
     # The torques of the retimed trajectory are the ones the retiming reports it needs.
     chunk = done.torques()
     np.testing.assert_allclose(chunk.result.tau, done.result.effort, rtol=0, atol=1e-9)

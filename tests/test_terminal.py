@@ -277,7 +277,7 @@ def test_retime_report_fail_on_limit_table_format(tmp_path):
     path = DATA / "arm7_path.csv"
     report = tmp_path / "r.json"
     ok = run_cli("retime", ARM7, path, "-o", tmp_path / "t.csv", "--acceleration-limit", "10", "--report", report)
-    assert ok.exit_code == 0 and "rnecli retime: PASSED" in ok.output
+    assert ok.exit_code == 0 and "rnecli: PASSED" in ok.output
     data = json.loads(report.read_text())
     assert data["schema"] == "rnecli.report/1" and data["passed"] and data["run"]["trajectory"] == "arm7_path.csv"
     traj = concatenate(list(read_csv_chunks(tmp_path / "t.csv")))
@@ -304,10 +304,10 @@ def test_check_only_run_writes_nothing(tmp_path):
     result = rnecli("torques", ARM7, ARM7_CSV, "--fail-on-limit", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert set(tmp_path.iterdir()) == before and result.stdout == b""
-    assert result.stderr.decode().rstrip().splitlines()[-1] == "rnecli torques: PASSED: no limit exceeded"
+    assert result.stderr.decode().rstrip().splitlines()[-1] == "rnecli: PASSED: no limit exceeded"
     strict = rnecli("torques", ARM7, ARM7_CSV, "--fail-on-limit", "--effort-margin", "0.5", cwd=tmp_path)
     assert strict.returncode == 4 and set(tmp_path.iterdir()) == before
-    assert "rnecli torques: FAILED: 1 limit(s) exceeded (arm7_joint2 effort); exit status 4" in strict.stderr.decode()
+    assert "rnecli: FAILED: 1 limit(s) exceeded (arm7_joint2 effort); exit status 4" in strict.stderr.decode()
     report = rnecli("torques", ARM7, ARM7_CSV, "--report", "-", cwd=tmp_path)
     assert report.returncode == 0 and json.loads(report.stdout)["run"]["output"] == ""
     neither = rnecli("torques", ARM7, ARM7_CSV, cwd=tmp_path)

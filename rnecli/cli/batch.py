@@ -61,6 +61,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
 
     from .. import batch as batch_lib
     from ..io import RESULT_FORMATS
+    from ..provenance import command_line
 
     console.configure(quiet=quiet)
     model_options, analysis = TorqueModel.from_params(ctx), Analysis.from_params(ctx)
@@ -95,7 +96,10 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
         writer_options["output_topic"] = mcap_out.output_topic
     job = batch_lib.BatchJob(robot=robot, params=model_options.params, options=options, output_dir=output_dir,
                              extension=extension, read_options={".mcap": mcap_read} if mcap_read else {},
-                             writer_options=writer_options, analysis=analysis.settings())
+                             writer_options=writer_options, analysis=analysis.settings(),
+                             record={"margins": {"effort": analysis.effort_margin,
+                                                 "velocity": analysis.velocity_margin},
+                                     "argv": command_line()})
     progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
     # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.
     def terminated(signum, frame):

@@ -107,7 +107,7 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
     if analysis.report_path:
         write_text(analysis.report_path, report.to_json() + "\n")
     if analysis.report_format != "json":
-        console.note(verdict_line("rnecli retime", report.violations, analysis.fail_on_limit))
+        console.note(verdict_line("rnecli", report.violations, analysis.fail_on_limit))
     if analysis.fail_on_limit and not report.passed:
         if quiet or analysis.report_format == "json":
             from ..analysis import violation_line

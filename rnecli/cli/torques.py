@@ -168,7 +168,7 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
     session.write(report_path=analysis.report_path, fit_path=analysis.fit_friction_path, robot=robot,
                   trajectory=trajectory)
     if analysis.report_format != "json":
-        console.note(verdict_line("rnecli torques", report.violations, analysis.fail_on_limit))
+        console.note(verdict_line("rnecli", report.violations, analysis.fail_on_limit))
     if analysis.fail_on_limit and not report.passed:
         if quiet or analysis.report_format == "json":  # the table did not list them
             from ..analysis import violation_line
