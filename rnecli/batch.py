@@ -25,6 +25,7 @@ import math
 import os
 import re
 import sys
+import threading
 import time as _time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -357,8 +358,9 @@ def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, 
     model = _model_for(robot, params)
     # The analysis as `torques` attaches it, so that batch outputs are identical to `torques` outputs.
     extra_series, report = analysis_hooks(model, job.analysis)
+    counting = [_CountSamples(_SAMPLE_COUNTER)] if _SAMPLE_COUNTER is not None else []
     summary = run_torques(robot, input_path, output_path, job.options, params=params, model=model,
-                          extra_series=extra_series, observers=[report],
+                          extra_series=extra_series, observers=[report, *counting],
                           read_options=dict(job.read_options.get(Path(str(input_path)).suffix.lower(), {})) or None,
                           writer_options=dict(job.writer_options) or None,
                           record={**job.record, **(names or {})} or None)
@@ -435,10 +437,32 @@ def _run_staged(job: BatchJob, input_path: str, output_path: str) -> FileResult:
 # Running many: in-process, local processes, Dask
 # ---------------------------------------------------------------------------------------------
 
-def _init_worker():
+#: samples computed so far by this process's runs, for the parent's progress line: a shared
+#: ``multiprocessing.Value`` (set in every local worker by :func:`_init_worker`) or None.
+_SAMPLE_COUNTER = None
+
+
+class _CountSamples:
+    """Run observer: adds every chunk's samples to the shared counter (progress within files)."""
+
+    def __init__(self, counter):
+        self.counter = counter
+
+    def on_chunk(self, chunk) -> None:
+        with self.counter.get_lock():
+            self.counter.value += chunk.trajectory.n_samples
+
+    def finish(self, summary) -> None:
+        pass
+
+
+def _init_worker(counter=None):
     """Local worker processes: Ctrl-C is the parent's to handle (it stops the workers and cleans
     up after them), and one thread each: the pool already has one process per core, and
-    pyarrow's thread pools on top of it only oversubscribe the cores."""
+    pyarrow's thread pools on top of it only oversubscribe the cores. ``counter``: the shared
+    sample counter of the parent's progress line."""
+    global _SAMPLE_COUNTER
+    _SAMPLE_COUNTER = counter
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent may treat SIGTERM as Ctrl-C; a worker just stops
@@ -487,12 +511,27 @@ def remove_unfinished(job: "BatchJob", inputs: Iterable[str], since: float) -> l
     return removed
 
 
-def _results_in_process(job: BatchJob, inputs: Sequence[str]) -> Iterator[FileResult]:
-    for path in inputs:
-        yield run_one(job, path)
+def sample_counter():
+    """A shared sample counter for :func:`run_batch` (``sample_counter``) and :class:`Progress`.
+    Made in a spawn context: its lock can then go to workers of any start method (a fork-context
+    lock cannot be pickled for forkserver workers, and the start method depends on whether threads
+    run when the pool starts, see :func:`rnecli.processes.start_method`)."""
+    import multiprocessing
+
+    return multiprocessing.get_context("spawn").Value("q", 0)
 
 
-def _results_local(job: BatchJob, inputs: Sequence[str], workers: int) -> Iterator[FileResult]:
+def _results_in_process(job: BatchJob, inputs: Sequence[str], counter=None) -> Iterator[FileResult]:
+    global _SAMPLE_COUNTER
+    previous, _SAMPLE_COUNTER = _SAMPLE_COUNTER, counter
+    try:
+        for path in inputs:
+            yield run_one(job, path)
+    finally:
+        _SAMPLE_COUNTER = previous
+
+
+def _results_local(job: BatchJob, inputs: Sequence[str], workers: int, counter=None) -> Iterator[FileResult]:
     """Results in completion order from ``workers`` local processes. On interruption (Ctrl-C) the
     pending files are cancelled, the workers terminated and their partial files removed."""
     import multiprocessing
@@ -504,7 +543,8 @@ def _results_local(job: BatchJob, inputs: Sequence[str], workers: int) -> Iterat
     if method == "forkserver":  # workers forked from a server that has imported the pipeline once
         context.set_forkserver_preload(["rnecli.batch", "rnecli.run", "rnecli.analysis", "rnecli.loaders",
                                         "rnecli.io.csv", "pyarrow.csv"])
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
+                                   initargs=(counter,))
     futures = {}
     clean = False
     try:
@@ -618,14 +658,35 @@ class BatchOutcome:
 
 class Progress:
     """``files done / total`` with throughput (files computed per second, skipped ones not counted)
-    and an estimate of the time left, on one rewritten line of a terminal."""
+    and an estimate of the time left, on one rewritten line of a terminal.
 
-    def __init__(self, total: int, stream=None, enabled: bool | None = None):
+    With ``samples`` (a shared counter the runs add every chunk's samples to, see
+    :func:`run_batch`'s ``sample_counter``) the line also shows the samples computed, within
+    files still running, and their rate, redrawn every ``interval`` s by a thread; ``total_samples``
+    (an estimate, see :func:`rnecli.analysis.estimate_samples`) adds the time left by samples."""
+
+    def __init__(self, total: int, stream=None, enabled: bool | None = None, *, samples=None,
+                 total_samples: int | None = None, interval: float = 0.5):
         self.total = total
         self.stream = stream or sys.stderr
         self.enabled = self.stream.isatty() if enabled is None else enabled
         self.done = self.failed = self.skipped = 0
         self.started = _time.perf_counter()
+        self.samples = samples
+        self.total_samples = total_samples
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        if self.enabled and samples is not None:
+            from . import console
+
+            console.attach_progress(self)
+            self._thread = threading.Thread(target=self._tick, args=(interval,), daemon=True)
+            self._thread.start()
+
+    def _tick(self, interval: float) -> None:
+        while not self._stop.wait(interval):
+            self.redraw()
 
     def update(self, result: FileResult) -> None:
         self.done += 1
@@ -633,32 +694,69 @@ class Progress:
         self.skipped += result.status == SKIPPED
         if result.status == SKIPPED:
             self.started = _time.perf_counter()  # the rate counts computed files only
-        if not self.enabled:
-            return
+        self.redraw()
+
+    def text(self) -> str:
         computed = self.done - self.skipped
         elapsed = max(_time.perf_counter() - self.started, 1e-9)
         rate = computed / elapsed
         left = f", {(self.total - self.done) / rate:.0f} s left" if rate > 0 else ""
         extra = "".join(f", {n} {what}" for n, what in ((self.failed, "failed"), (self.skipped, "skipped")) if n)
-        self.stream.write(f"\rrnecli batch: {self.done}/{self.total} files{extra}, {rate:.3g} files/s{left}   ")
-        self.stream.flush()
+        samples = ""
+        if self.samples is not None:
+            done = int(self.samples.value)
+            sample_rate = done / elapsed
+            of = f"/{_count(self.total_samples)}" if self.total_samples else ""
+            samples = f", {_count(done)}{of} samples, {_count(sample_rate)} samples/s"
+            if self.total_samples and sample_rate > 0:
+                left = f", {max(0.0, self.total_samples - done) / sample_rate:.0f} s left"
+        return f"rnecli batch: {self.done}/{self.total} files{extra}{samples}, {rate:.3g} files/s{left}   "
+
+    def redraw(self) -> None:
+        if not self.enabled:
+            return
+        with self._lock:
+            self.stream.write("\r" + self.text())
+            self.stream.flush()
+
+    def clear(self) -> None:
+        """Blank the line (for a message printed meanwhile, see :mod:`rnecli.console`)."""
+        with self._lock:
+            self.stream.write("\r" + " " * len(self.text()) + "\r")
+            self.stream.flush()
 
     def close(self) -> None:
-        if self.enabled and self.done:
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            self._thread = None
+            from . import console
+
+            console.detach_progress(self)
+        if self.enabled and (self.done or self.samples is not None):
             self.stream.write("\n")
             self.stream.flush()
 
 
+def _count(n: float) -> str:
+    for scale, unit in ((1e9, " G"), (1e6, " M"), (1e3, " k")):
+        if abs(n) >= scale:
+            return f"{n / scale:.3g}{unit}"
+    return f"{n:.0f}"
+
+
 def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = None, scheduler=None,
               skip_existing: bool = False, on_result: Callable[[FileResult], None] | None = None,
-              report: bool = True) -> BatchOutcome:
+              report: bool = True, sample_counter=None) -> BatchOutcome:
     """Run ``job`` over ``inputs`` (already expanded, see :func:`expand_inputs`).
 
     ``scheduler``: a Dask scheduler address or client (else local processes: ``workers``, default
     the number of cores; 1 runs in this process). ``skip_existing``: leave inputs whose output
     is up to date (:func:`is_up_to_date`). Writes ``<output dir>/report.json`` (atomically, also
     after an interruption, listing what finished) unless ``report=False``; a
-    ``KeyboardInterrupt`` is re-raised after that.
+    ``KeyboardInterrupt`` is re-raised after that. ``sample_counter``: a ``multiprocessing.Value``
+    ('q') that every local run (in this process or a worker) adds its chunks' samples to, for
+    progress within files (not on a Dask cluster).
     """
     started = _time.perf_counter()
     started_wall = _time.time()
@@ -681,9 +779,9 @@ def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = Non
     elif scheduler is not None:
         stream = _results_dask(job, todo, scheduler)
     elif workers == 1 or len(todo) == 1:
-        stream = _results_in_process(job, todo)
+        stream = _results_in_process(job, todo, sample_counter)
     else:
-        stream = _results_local(job, todo, min(workers, len(todo)))
+        stream = _results_local(job, todo, min(workers, len(todo)), sample_counter)
     interrupted = finished = False
     try:
         for result in stream:

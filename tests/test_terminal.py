@@ -512,3 +512,59 @@ def test_shell_completion_is_documented():
     script = subprocess.run([sys.executable, "-c", "from rnecli.cli import main; main(prog_name='rnecli')"], capture_output=True,
                             text=True, env={**ENV, "_RNECLI_COMPLETE": "bash_source"}, check=False)
     assert "_rnecli_completion" in script.stdout or "complete" in script.stdout
+
+
+def _pty_run(args, cwd):
+    import pty
+
+    master, slave = pty.openpty()
+    process = subprocess.Popen([sys.executable, "-m", "rnecli.cli", *map(str, args)], stderr=slave,
+                               stdout=subprocess.PIPE, cwd=cwd, env=ENV)
+    os.close(slave)
+    seen = b""
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:
+            break
+        if not data:
+            break
+        seen += data
+    os.close(master)
+    return process.wait(), seen.decode()
+
+
+def test_batch_progress_counts_samples_within_files(tmp_path):
+    """Local worker processes add every chunk's samples to a shared counter: the progress line
+    shows samples done of the estimated total, and their rate, while files are still running."""
+    inputs = []
+    for k in range(2):
+        path = tmp_path / f"run{k}.csv"
+        path.write_bytes(ARM7_CSV.read_bytes())
+        inputs.append(path)
+    status, text = _pty_run(["batch", ARM7, *inputs, "-d", tmp_path / "out", "-j", "2", "--no-friction"], tmp_path)
+    assert status == 0, text
+    lines = screen(text)
+    progress = [line for line in lines if line.startswith("rnecli batch: 2/2 files")]
+    import re
+
+    assert progress and re.search(r", 5(\.\d+)? k/5(\.\d+)? k samples, [\d.]+( k| M)? samples/s", progress[-1])
+
+
+def test_batch_progress_line_with_a_sample_counter():
+    import time
+
+    from rnecli import batch
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    counter = batch.sample_counter()
+    stream = Tty()
+    progress = batch.Progress(2, stream=stream, samples=counter, total_samples=4000, interval=0.01)
+    with counter.get_lock():
+        counter.value += 1500  # a file half done: no file finished yet
+    time.sleep(0.2)
+    progress.close()
+    assert "rnecli batch: 0/2 files, 1.5 k/4 k samples" in stream.getvalue() and "s left" in stream.getvalue()

@@ -57,6 +57,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     matches nothing, clashing output names); 130 interrupted (Ctrl-C or SIGTERM).
     """
     import signal
+    import sys
     import threading
 
     from .. import batch as batch_lib
@@ -100,7 +101,16 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
                              record={"margins": {"effort": analysis.effort_margin,
                                                  "velocity": analysis.velocity_margin},
                                      "argv": command_line()})
-    progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
+    show = sys.stderr.isatty() and not quiet
+    # Progress within files, by samples, when a terminal shows it (local runs; Dask reports files only).
+    counter = batch_lib.sample_counter() if show and scheduler is None else None
+    total_samples = None
+    if counter is not None:
+        from ..analysis import estimate_samples
+
+        estimates = [estimate_samples(f) if not batch_lib.is_url(f) else None for f in files]
+        total_samples = sum(e for e in estimates if e) if all(estimates) else None
+    progress = batch_lib.Progress(len(files), enabled=show, samples=counter, total_samples=total_samples)
     # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.
     def terminated(signum, frame):
         raise KeyboardInterrupt
@@ -109,7 +119,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     previous = signal.signal(signal.SIGTERM, terminated) if main_thread else None
     try:
         outcome = batch_lib.run_batch(job, files, workers=jobs, scheduler=scheduler, skip_existing=skip_existing,
-                                      on_result=progress.update)
+                                      on_result=progress.update, sample_counter=counter)
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
