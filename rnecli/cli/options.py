@@ -577,20 +577,25 @@ class Window(OptionGroup):
     changed: tuple[str, ...] = ()
 
     def sample_window(self):
+        import math
+
         from ..window import SampleWindow
 
+        for name in ("start", "end"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise click.BadParameter(f"expected a finite time in s, got {value}", param_hint=f"--{name}")
         if self.start is not None and self.end is not None and self.end < self.start:
             raise click.BadParameter(f"{self.end:g} s is before --start {self.start:g} s", param_hint="--end")
         return SampleWindow(start=self.start, end=self.end, every=self.every)
 
 
 def window_options() -> Decorator:
-    finite = click.FloatRange(min=-1e300, max=1e300)
     return options(
-        click.option("--start", type=finite, default=None, metavar="SECONDS",
+        click.option("--start", type=float, default=None, metavar="SECONDS",
                      help="Use only samples at or after this time (s of the trajectory's time; an MCAP log's "
                           "seconds from its first sample)."),
-        click.option("--end", type=finite, default=None, metavar="SECONDS",
+        click.option("--end", type=float, default=None, metavar="SECONDS",
                      help="Use only samples at or before this time (s, as --start)."),
         click.option("--every", type=click.IntRange(min=1), default=1, show_default=True, metavar="N",
                      help="Use every N-th sample (of the --start/--end window), before velocities and accelerations "
