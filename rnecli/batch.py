@@ -363,7 +363,9 @@ def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, 
                           extra_series=extra_series, observers=[report, *counting],
                           read_options=dict(job.read_options.get(Path(str(input_path)).suffix.lower(), {})) or None,
                           writer_options=dict(job.writer_options) or None,
-                          record={**job.record, **(names or {})} or None)
+                          record={"margins": {"effort": job.analysis.effort_margin,
+                                              "velocity": job.analysis.velocity_margin},
+                                  **job.record, **(names or {})})
     peaks = [float(v) for v in summary.peak_abs_effort]
     limits = model.effort_limit[model.independent]
     analysis = report.report.to_dict()

@@ -89,12 +89,12 @@ def input_sha256(path) -> str | None:
     return file_sha256(path)
 
 
-def command_line(argv: Sequence[str] | None = None) -> list[str]:
-    """The command line as run (``sys.argv``, program name first as ``rnecli``)."""
+def command_line(args: Sequence[str] | None = None) -> list[str]:
+    """The command line as run: ``rnecli`` and ``args`` (what followed the program name), or
+    ``sys.argv[1:]`` when ``args`` is None."""
     import sys
 
-    args = list(sys.argv if argv is None else argv)
-    return ["rnecli", *args[1:]]
+    return ["rnecli", *(list(sys.argv[1:]) if args is None else [str(a) for a in args])]
 
 
 def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, params=None,

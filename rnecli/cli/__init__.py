@@ -35,6 +35,12 @@ Exit statuses:
 class RnecliGroup(click.Group):
     """Maps library errors to one line on standard error and a distinct exit status."""
 
+    def parse_args(self, ctx, args):
+        # The command line as given (after the program name), for the results' provenance: sys.argv
+        # is not it when rnecli is called in process (click's main(args=...), a test runner).
+        ctx.meta["rnecli.argv"] = list(args)
+        return super().parse_args(ctx, args)
+
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)

@@ -100,7 +100,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
                              writer_options=writer_options, analysis=analysis.settings(),
                              record={"margins": {"effort": analysis.effort_margin,
                                                  "velocity": analysis.velocity_margin},
-                                     "argv": command_line()})
+                                     "argv": command_line(ctx.meta.get("rnecli.argv"))})
     show = sys.stderr.isatty() and not quiet
     # Progress within files, by samples, when a terminal shows it (local runs; Dask reports files only).
     counter = batch_lib.sample_counter() if show and scheduler is None else None

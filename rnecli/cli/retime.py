@@ -78,7 +78,7 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     recorder = rerun.recorder(model, robot, options)  # a viewer that cannot start fails now
-    record = {"argv": command_line(), "margins": {"effort": analysis.effort_margin,
+    record = {"argv": command_line(ctx.meta.get("rnecli.argv")), "margins": {"effort": analysis.effort_margin,
                                                   "velocity": analysis.velocity_margin}}
     try:
         run = run_retime(robot, path, output, options, limits.settings(), params=model_options.params, model=model,

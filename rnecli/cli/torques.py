@@ -122,7 +122,8 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
         options = retimed_options(options)  # the retimed trajectory is in model units, with its exact q̇ and q̈
     analysis.check_outputs(output)
     record = {"margins": {"effort": analysis.effort_margin, "velocity": analysis.velocity_margin},
-              "argv": command_line(), **({"window": window.record()} if window.selects else {})}
+              "argv": command_line(ctx.meta.get("rnecli.argv")),
+              **({"window": window.record()} if window.selects else {})}
     recorder = None
     session = None
     try:
