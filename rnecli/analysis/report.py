@@ -214,7 +214,8 @@ class Report:
         keeps the columns that fit, most telling first (:data:`COLUMN_PRIORITY`), and says which
         it left out, or stacks each joint's figures when not even three fit. None: every column."""
         header, rows = self._rows()
-        lines = [self._run_line(), *fit_table(header, rows, width, COLUMN_PRIORITY), *self._violation_lines()]
+        lines = [*_wrap(self._run_line(), width), *fit_table(header, rows, width, COLUMN_PRIORITY),
+                 *(wrapped for line in self._violation_lines() for wrapped in _wrap(line, width))]
         if self.residuals:
             lines.append("residuals (measured − computed effort):")
             residual_header, residual_rows = self._residual_rows()
@@ -292,6 +293,15 @@ def _pad(text: str, width: int, left: bool) -> str:
     return text + fill if left else fill + text
 
 
+def _wrap(text: str, width: int | None) -> list[str]:
+    """``text`` as lines of at most ``width`` columns (None: one line), continued lines indented."""
+    if width is None or display_width(text) <= width:
+        return [text]
+    import textwrap
+
+    return textwrap.wrap(text, width=max(20, width), subsequent_indent="  ", break_on_hyphens=False)
+
+
 def _text_table(header, rows):
     widths = [max(display_width(str(c)) for c in column) for column in zip(header, *rows)]
 
@@ -319,7 +329,8 @@ def fit_table(header, rows, width: int | None, priority=None) -> list[str]:
     if len(kept) >= 3:
         dropped = [header[i] for i in range(len(header)) if i not in kept]
         note = f"(not shown for the terminal's width: {', '.join(dropped)}; --table-format markdown shows all)"
-        return [*_text_table([header[i] for i in kept], [[r[i] for i in kept] for r in rows]), note]
+        return [*_text_table([header[i] for i in kept], [[r[i] for i in kept] for r in rows]),
+                *_wrap(note, width)]
     label = max(display_width(h) for h in header[1:])
     out = []
     for row in rows:

@@ -24,7 +24,7 @@ def verdict_line(command: str, violations, fail_on_limit: bool) -> str:
     if not violations:
         return f"{command}: PASSED: no limit exceeded"
     where = sorted({f"{v.joint} {v.quantity}" for v in violations})
-    status = "exit status 4 (--fail-on-limit)" if fail_on_limit else "exit status 0 (no --fail-on-limit)"
+    status = "exit status 4" if fail_on_limit else "exit status 0 (no --fail-on-limit)"
     return f"{command}: FAILED: {len(violations)} limit(s) exceeded ({', '.join(where)}); {status}"
 
 
