@@ -19,7 +19,8 @@ from .retime import print_retime_summary
 @click.argument("robot", type=click.Path(dir_okay=False))
 @click.argument("trajectory", type=click.Path(dir_okay=False, allow_dash=True))
 @output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output. "
-               "Without -o, a check-only run (with --fail-on-limit or --report): nothing is written but the report.",
+               "Without -o, a check-only run (with --fail-on-limit, --report or --fit-friction): nothing is written "
+               "but the report (and the fit).",
                required=False)
 @torque_model_options()
 @quiet_option("Print nothing on success (no summary, no warnings, no progress); errors and --fail-on-limit "
@@ -92,9 +93,9 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
     mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
     window = Window.from_params(ctx).sample_window()
-    if output is None and not (analysis.fail_on_limit or analysis.report_path):
-        raise click.UsageError("Missing option '-o' / '--output' (only a check-only run, with --fail-on-limit or "
-                               "--report, writes no output)")
+    if output is None and not (analysis.fail_on_limit or analysis.report_path or analysis.fit_friction_path):
+        raise click.UsageError("Missing option '-o' / '--output' (only a check-only run, with --fail-on-limit, "
+                               "--report or --fit-friction, writes no output)")
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
                        {"-o": output, "-o (its metadata)": sidecar(output) if output else None,
