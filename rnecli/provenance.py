@@ -89,6 +89,34 @@ def input_sha256(path) -> str | None:
     return file_sha256(path)
 
 
+class BackgroundSha256:
+    """SHA-256 of an input file computed on a thread while the run reads the same file (hashlib
+    releases the GIL on large blocks): a 1 GiB trajectory's hash then costs the run next to
+    nothing. :meth:`result` waits for it (None for standard input or a FIFO, as :func:`input_sha256`)."""
+
+    def __init__(self, path):
+        import threading
+
+        self._value: str | None = None
+        self._error: BaseException | None = None
+        self._thread = None
+        if path is not None and str(path) != "-" and Path(str(path)).is_file():
+            self._thread = threading.Thread(target=self._run, args=(path,), daemon=True)
+            self._thread.start()
+
+    def _run(self, path) -> None:
+        try:
+            self._value = file_sha256(path)
+        except OSError as error:  # unreadable: the reader reports it (with its own message)
+            self._error = error
+
+    def result(self) -> str | None:
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        return self._value
+
+
 def command_line(args: Sequence[str] | None = None) -> list[str]:
     """The command line as run: ``rnecli`` and ``args`` (what followed the program name), or
     ``sys.argv[1:]`` when ``args`` is None."""
@@ -98,16 +126,18 @@ def command_line(args: Sequence[str] | None = None) -> list[str]:
 
 
 def run_info(robot_path, trajectory_name: str, options, derivatives: str, *, params=None,
-             trajectory_path=None) -> RunInfo:
+             trajectory_path=None, trajectory_sha256: BackgroundSha256 | None = None) -> RunInfo:
     """The provenance of one torque run; ``options`` is the run's :class:`~rnecli.pipeline.TorqueOptions`.
-    ``trajectory_path``: the file read (its full path and hash are recorded; None: not a file)."""
+    ``trajectory_path``: the file read (its full path and hash are recorded; None: not a file);
+    ``trajectory_sha256``: its hash being computed already (waited for here)."""
     return RunInfo(tool="rnecli", version=__version__, robot=Path(str(robot_path)).name,
                    robot_sha256=file_sha256(robot_path), trajectory=str(trajectory_name),
                    gravity=[float(g) for g in options.gravity], friction=options.friction,
                    derivatives=derivatives, params=base_name(params),
                    external_wrenches=wrench_records(options.external_wrenches),
                    robot_path=full_path(robot_path), trajectory_path=full_path(trajectory_path),
-                   trajectory_sha256=input_sha256(trajectory_path), params_path=full_path(params),
+                   trajectory_sha256=(trajectory_sha256.result() if trajectory_sha256 is not None
+                                      else input_sha256(trajectory_path)), params_path=full_path(params),
                    params_sha256=input_sha256(params), degrees=bool(options.degrees),
                    default_position={k: float(v) for k, v in dict(options.default_position).items()})
 

@@ -22,7 +22,7 @@ from .io import open_result_writer, read_trajectory_chunks
 from .loaders import load_robot
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
-from .provenance import RunInfo, retime_record, run_info, write_metadata_sidecar
+from .provenance import BackgroundSha256, RunInfo, retime_record, run_info, write_metadata_sidecar
 from .retime import RetimeOptions, RetimeResult, retime
 from .streaming import Peak
 from .trajectory import concatenate, match_joints
@@ -107,6 +107,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     (time window and decimation), applied to the samples as read, before derivatives.
     """
     started = _time.perf_counter()
+    # The trajectory's hash (provenance) on a thread, beside the reading; waited for when the
+    # metadata is needed: at the writer's opening for MCAP (its metadata record comes first), else
+    # at the end (a CSV result's metadata is its sidecar, written last).
+    trajectory_hash = BackgroundSha256(trajectory_path)
+    hash_at_open = output_path is not None and str(output_path) != "-" and \
+        Path(str(output_path)).suffix.lower() == ".mcap"
     if options.threads > 1:  # before the file's data fill this process (see start_workers)
         from .dynamics import start_workers
 
@@ -141,7 +147,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
                 info = run_info(robot_path, Path(str(trajectory_path)).name, options,
                                 derivative_label(chunk, given_velocity, given_acceleration, options), params=params,
-                                trajectory_path=trajectory_path)
+                                trajectory_path=trajectory_path,
+                                trajectory_sha256=trajectory_hash if hash_at_open else BackgroundSha256(None))
                 if record:
                     info = dataclasses.replace(info, **record)
                 opened = NoOutput() if output_path is None else open_result_writer(output_path, model.independent_names,
@@ -170,6 +177,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     # The first chunk exists (checked above), so the writer opened and the figures are set.
     assert writer is not None and info is not None and t0 is not None and t_end is not None
     writer.__exit__(None, None, None)
+    if not hash_at_open:
+        info = dataclasses.replace(info, trajectory_sha256=trajectory_hash.result())
     if output_path is not None:
         write_metadata_sidecar(output_path, info.as_dict())
     summary = RunSummary(output="" if output_path is None else str(output_path), samples=samples,

@@ -170,6 +170,13 @@ def test_mcap_progress_estimate_from_the_summary(tmp_path):
     assert estimate_samples(out, ("/rnecli/joint_states",)) == samples
     assert estimate_samples(out) == samples  # the JointState topics: the results and no others
     assert abs(estimate_samples(ARM7_CSV) - samples) <= 0.02 * samples
+    # an MCAP result's metadata record holds the same provenance as a sidecar (the hash from a thread)
+    from mcap.reader import make_reader
+
+    with open(out, "rb") as handle:
+        record = next(dict(m.metadata) for m in make_reader(handle).iter_metadata() if m.name == "rnecli")
+    assert record["trajectory_sha256"] == hashlib.sha256(ARM7_CSV.read_bytes()).hexdigest()
+    assert json.loads(record["argv"])[:2] == ["rnecli", "torques"] and record["robot_path"] == str(ARM7)
 
 
 def test_progress_on_a_terminal_for_mcap(tmp_path):
