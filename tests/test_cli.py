@@ -568,4 +568,8 @@ def test_an_option_given_with_its_default_value_changes_nothing(tmp_path, option
     result = run("torques", ARM, ARM_TRAJECTORY, "-o", out, "-q", *option)
     assert result.exit_code == 0, result.stderr
     assert out.read_bytes() == reference.read_bytes()
-    assert (tmp_path / "out.csv.meta.json").read_bytes() == (tmp_path / "reference.csv.meta.json").read_bytes()
+    # the same metadata but for the command line, which it records (issue 16)
+    ours, theirs = (json.loads((tmp_path / name).read_text()) for name in ("out.csv.meta.json",
+                                                                          "reference.csv.meta.json"))
+    assert ours.pop("argv")[-len(option):] == option and theirs.pop("argv")[-1] == "-q"
+    assert ours == theirs
