@@ -23,7 +23,7 @@ from .io import open_result_writer, read_trajectory_chunks
 from .loaders import load_robot
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
-from .provenance import RunInfo, retime_record, run_info, write_metadata_sidecar
+from .provenance import BackgroundSha256, RunInfo, retime_record, run_info, write_metadata_sidecar
 from .retime import RetimeOptions, RetimeResult, retime
 from .streaming import Peak
 from .transforms import TfSampler, output_tree
@@ -96,7 +96,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 params=None, model: RobotModel | None = None, chunks: Iterable | None = None,
                 extra_series: Sequence[ExtraSeries] = (), observers: Sequence[ChunkObserver] = (),
                 writer_options: dict | None = None, read_options: dict | None = None,
-                tf: bool | None = None, tf_max_rate: float = TF_MAX_RATE) -> RunSummary:
+                tf: bool | None = None, tf_max_rate: float = TF_MAX_RATE,
+                record: dict | None = None, window=None) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
@@ -105,9 +106,19 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     to the format's writer/reader. ``tf``: an MCAP output also gets the robot's link poses on
     ``/tf`` (at most ``tf_max_rate`` per s), ``/tf_static`` and ``/robot_description``
     (:mod:`rnecli.transforms`); None = for URDF robots. Raises :class:`InputError` on bad input;
-    nothing is left at ``output_path`` then.
+    nothing is left at ``output_path`` then. ``output_path=None``: a check-only run, nothing is
+    written (the observers, e.g. a report, still see every chunk). ``record``: more provenance
+    (:class:`RunInfo` fields such as ``margins`` and ``argv``) for the metadata. ``window``: a
+    :class:`~rnecli.window.SampleWindow` (time window and decimation), applied to the samples as
+    read, before derivatives.
     """
     started = _time.perf_counter()
+    # The trajectory's hash (provenance) on a thread, beside the reading; waited for when the
+    # metadata is needed: at the writer's opening for MCAP (its metadata record comes first), else
+    # at the end (a CSV result's metadata is its sidecar, written last).
+    trajectory_hash = BackgroundSha256(trajectory_path)
+    hash_at_open = output_path is not None and str(output_path) != "-" and \
+        Path(str(output_path)).suffix.lower() == ".mcap"
     if options.threads > 1:  # before the file's data fill this process (see start_workers)
         from .dynamics import start_workers
 
@@ -117,6 +128,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         # Only the model's joints are read: other columns of the file are ignored unparsed.
         chunks = read_trajectory_chunks(trajectory_path, joint_names=model.independent_names,
                                         hold=tuple(options.default_position), **(read_options or {}))
+    if window is not None and window.selects:
+        chunks = window.apply(chunks, source=trajectory_path)
     chunks = iter(chunks)
     # Peek at the first chunk: what the input carries decides the output's columns and metadata.
     first = next(chunks, None)
@@ -145,8 +158,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
             if writer is None:
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
                 info = run_info(robot_path, Path(str(trajectory_path)).name, options,
-                                derivative_label(chunk, given_velocity, given_acceleration, options), params=params)
-                opened = open_result_writer(output_path, model.independent_names,
+                                derivative_label(chunk, given_velocity, given_acceleration, options), params=params,
+                                trajectory_path=trajectory_path,
+                                trajectory_sha256=trajectory_hash if hash_at_open else BackgroundSha256(None))
+                if record:
+                    info = dataclasses.replace(info, **record)
+                opened = NoOutput() if output_path is None else open_result_writer(output_path, model.independent_names,
                                             quantities=("position", "velocity", "acceleration", "effort"),
                                             extra=tuple(e.name for e in extra_series),
                                             wrenches=options.wrenches, metadata=info.as_dict(),
@@ -175,8 +192,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     # The first chunk exists (checked above), so the writer opened and the figures are set.
     assert writer is not None and info is not None and t0 is not None and t_end is not None
     writer.__exit__(None, None, None)
-    write_metadata_sidecar(output_path, info.as_dict())
-    summary = RunSummary(output=str(output_path), samples=samples, duration=float(t_end - t0),
+    if not hash_at_open:
+        info = dataclasses.replace(info, trajectory_sha256=trajectory_hash.result())
+    if output_path is not None:
+        write_metadata_sidecar(output_path, info.as_dict())
+    summary = RunSummary(output="" if output_path is None else str(output_path), samples=samples,
+                         duration=float(t_end - t0),
                          joint_names=model.independent_names, peak_abs_effort=peak.value, peak_time=peak.time,
                          info=info, elapsed=_time.perf_counter() - started)
     read_stats = first.metadata.get("read_stats")
@@ -188,6 +209,19 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     for observer in observers:
         observer.finish(summary)
     return summary
+
+
+class NoOutput:
+    """The writer of a check-only run (no ``-o``): takes every result chunk and writes nothing."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def write(self, mapping) -> None:
+        pass
 
 
 # ----- retime: a path of waypoints to a trajectory ------------------------------------------------
@@ -247,8 +281,8 @@ class RetimeRun:
 
 
 def run_retime(robot_path, path_file, output_path, options: TorqueOptions = TorqueOptions(),
-               settings: RetimeOptions = RetimeOptions(), *, params=None, model: RobotModel | None = None
-               ) -> RetimeRun:
+               settings: RetimeOptions = RetimeOptions(), *, params=None, model: RobotModel | None = None,
+               record: dict | None = None) -> RetimeRun:
     """Retime the path in ``path_file`` (see :func:`retime_path`) and write the trajectory to
     ``output_path`` (by extension: CSV with a ``.meta.json`` sidecar, or MCAP JointState messages
     whose effort is the torques the motion needs; ``-`` = CSV on standard output), atomically.
@@ -256,7 +290,8 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
     model = model or load_robot(robot_path, params)
     result = retime_path(model, path_file, options, settings)
     info = retime_record(robot_path, Path(str(path_file)).name, options, settings, duration=result.duration,
-                         grid_size=result.grid_size, return_code=result.return_code, params=params)
+                         grid_size=result.grid_size, return_code=result.return_code, params=params,
+                         path_file=path_file, record=record)
     t = result.trajectory
     tree = output_tree(model, robot_path, output_path)
     # 'effort': the torques/forces the motion needs (the model's, viscous friction included as set),

@@ -187,7 +187,7 @@ def output_tree(model: RobotModel, robot_path, output_path, enabled: bool | None
     always (a DH robot: its frames only), False never."""
     from .io import result_format
 
-    if enabled is False or str(output_path) == "-" or result_format(output_path) != ".mcap":
+    if enabled is False or output_path is None or str(output_path) == "-" or result_format(output_path) != ".mcap":
         return None
     description = robot_description(robot_path)
     if enabled is None and description is None:

@@ -6,22 +6,29 @@ from __future__ import annotations
 
 import click
 
+from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
-from .common import refuse_overwriting, sidecar, warn_model
+from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
 from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, Performance, Plot, RetimeLimits, Rerun,
-                      RobotSource, TorqueModel, ViewerError, analysis_options, flag, log_reading_options,
+                      RobotSource, TorqueModel, ViewerError, Window, analysis_options, flag, log_reading_options,
                       mcap_options, mcap_viewer_options, output_option, performance_options, plot_option, quiet_option,
-                      rerun_options, retime_limit_options, robot_source_options, torque_model_options)
+                      rerun_options, retime_limit_options, robot_source_options, torque_model_options, verbose_option,
+                      window_options)
 from .retime import print_retime_summary
 
 
 @click.command()
 @click.argument("robot", type=click.Path(), metavar="[ROBOT]")
-@click.argument("trajectory", type=click.Path(), required=False, metavar="TRAJECTORY")
+@click.argument("trajectory", type=click.Path(allow_dash=True), required=False, metavar="TRAJECTORY")
 @output_option("Result file; its extension chooses the format (.csv, .mcap, .parquet, or .feather/.arrow: Arrow "
-               "IPC). '-' writes CSV to standard output.")
+               "IPC). '-' writes CSV to standard output. Without -o, a check-only run (with --fail-on-limit, "
+               "--report or --fit-friction): nothing is written but the report (and the fit).",
+               required=False)
 @torque_model_options()
-@quiet_option("Print nothing on success.")
+@quiet_option("Print nothing on success (no summary, no warnings, no progress); errors and --fail-on-limit "
+              "violations still print.")
+@verbose_option()
+@window_options()
 @mcap_options()
 @mcap_viewer_options()
 @log_reading_options()
@@ -35,13 +42,14 @@ from .retime import print_retime_summary
 @plot_option()
 @performance_options()
 @click.pass_context
-def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other values: read back as the groups' objects
+def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the rest: read back as the groups' objects
     """Joint torques (N·m) and forces (N) of ROBOT along TRAJECTORY.
 
     ROBOT is a .urdf, a .xacro or a DH .toml. TRAJECTORY is a CSV with a 'time' column (s) and
     'position/<joint>' columns (a bare '<joint>' header also means position), optionally
     'velocity/…', 'acceleration/…' and measured 'effort/…'; columns are matched to the model by
-    joint name. Missing velocities/accelerations are derived (--derive).
+    joint name. Missing velocities/accelerations are derived (--derive). '-' reads the CSV from
+    standard input (so does a FIFO or /dev/stdin).
 
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
     sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON or protobuf,
@@ -85,6 +93,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
       rnecli torques arm.urdf plotjuggler_export.csv -o torques.csv --map shoulder=arm_joint1
       rnecli torques arm.urdf path.csv --retime --acceleration-limit 10 -o torques.csv
       rnecli torques arm.urdf motion.csv -o out.csv --fail-on-limit --effort-margin 0.9 --report r.json
+      rnecli torques arm.urdf motion.csv --fail-on-limit        # check only: no output file
+      rnecli torques arm.urdf log.csv -o part.csv --start 10 --end 20 --every 10
+      generate_motion | rnecli torques arm.urdf - -o torques.csv
       rnecli torques arm.urdf log.csv -o out.csv --components --fit-friction friction.toml
       rnecli torques arm.urdf motion.csv -o torques.csv --rerun motion.rrd   # then: rerun motion.rrd
 
@@ -100,12 +111,15 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     from ..run import retime_path, retimed_chunk, retimed_options, run_torques
     from ..session import DegreesHint, TorqueAnalysis
 
+    from ..analysis.usage import InputUsage
+    from ..provenance import command_line
+
+    console.configure(quiet=quiet, verbose=verbose)
     if trajectory is None:  # one argument: the trajectory, a bag carrying its robot
         robot, trajectory = None, robot
     robot_file = ctx.with_resource(RobotSource.from_params(ctx).open(robot, trajectory))
     if robot is None or str(robot_file.path) != str(robot):
-        if not quiet:
-            click.echo(f"rnecli: robot: {robot_file.label}", err=True)
+        console.note(f"rnecli: robot: {robot_file.label}")
         robot = str(robot_file.path)
     log_reading = LogReading.from_params(ctx)
     model_options, limits = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx)
@@ -113,12 +127,17 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
     plot = Plot.from_params(ctx)
     plot.check()
+    window = Window.from_params(ctx).sample_window()
+    if output is None and not (analysis.fail_on_limit or analysis.report_path or analysis.fit_friction_path):
+        raise click.UsageError("Missing option '-o' / '--output' (only a check-only run, with --fail-on-limit, "
+                               "--report or --fit-friction, writes no output)")
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
+                       {"-o": output, "-o (its metadata)": sidecar(output) if output else None,
+                        "--report": analysis.report_path,
                         "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path,
                         "--plot": plot.plot_path})
-    model = load_robot(robot, model_options.params)
+    model = load_robot(robot, model_options.params, payloads=model_options.payloads())
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
@@ -128,9 +147,10 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     read_options.update(log_reading.reader_options(trajectory))
     options = dataclasses.replace(options, threads=performance.threads)
     read_options.setdefault("chunk_rows", performance.chunk_size)
-    if output == "-" or output.lower().endswith(".csv"):
+    if output is not None and (output == "-" or output.lower().endswith(".csv")):
         writer_options["threads"] = performance.threads  # CSV formatting threads
     chunks = None
+    total = None
     if not retime:
         if limits.changed:
             raise click.UsageError(f"{flag(limits.changed[0])} applies only with --retime")
@@ -139,23 +159,32 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         if not quiet:
             print_retime_summary(model, result, None)
         chunks = [retimed_chunk(result)]  # as `retime` writes it: with its efforts
+        total = result.trajectory.n_samples
         options = retimed_options(options)  # the retimed trajectory is in model units, with its exact q̇ and q̈
     analysis.check_outputs(output)
-    session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
-                             fit_friction=analysis.fit_friction_path is not None,
-                             progress=performance.show_progress(quiet))
+    record = {"margins": {"effort": analysis.effort_margin, "velocity": analysis.velocity_margin},
+              "argv": command_line(ctx.meta.get("rnecli.argv")),
+              **({"window": window.record()} if window.selects else {})}
     recorder = None
+    session = None
     try:
+        # The recording first: Rerun's own log lines (its URDF importer) come before the progress line.
         recorder = rerun.recorder(model, robot, options)
+        session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
+                                 fit_friction=analysis.fit_friction_path is not None,
+                                 progress=performance.show_progress(quiet), topics=mcap_in.topics,
+                                 total=total if total is not None else (0 if window.selects else None))
         degrees_hint = DegreesHint(model) if not options.degrees else None
         plotter = plot.plotter(model, effort_margin=analysis.effort_margin, velocity_margin=analysis.velocity_margin,
                                title=f"{model.name}: {Path(str(trajectory)).name}")
+        usage = InputUsage(model, trajectory, default_position=options.default_position) if verbose else None
         observers = [*session.observers, *([recorder] if recorder is not None else []),
-                     *([degrees_hint] if degrees_hint is not None else []),
+                     *([degrees_hint] if degrees_hint is not None else []), *([usage] if usage else []),
                      *([plotter] if plotter is not None else [])]
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
-                              read_options=read_options, writer_options=writer_options, **viewer.run_options())
+                              read_options=read_options, writer_options=writer_options, record=record,
+                              window=window, **viewer.run_options())
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording
@@ -163,34 +192,39 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
             raise ViewerError(f"{error} (the torque output was written)") from None
         raise
     finally:
-        session.close()
-    for warning in summary.warnings if not quiet else ():
-        click.echo(f"rnecli: warning: {warning}", err=True)
-    hint = degrees_hint.message() if degrees_hint is not None and not quiet else None
+        if session is not None:
+            session.close()
+    for warning in summary.warnings:
+        console.warn(warning)
+    hint = degrees_hint.message() if degrees_hint is not None else None
     if hint:
-        click.echo(f"rnecli: warning: {trajectory}: {hint}", err=True)
-    if not quiet and analysis.report_format != "json":
-        metadata = sidecar(output)
+        console.warn(f"{trajectory}: {hint}")
+    if analysis.report_format != "json":
+        metadata = sidecar(output) if output else None
         shown = f" (metadata: {metadata})" if metadata is not None else ""
-        click.echo(f"rnecli: {model.dof} joints, derivatives: {summary.info.derivatives}; wrote "
-                   f"{'standard output' if output == '-' else output}{shown} in {summary.elapsed:.3g} s", err=True)
+        wrote = ("checked (no output written)" if output is None else
+                 f"wrote {'standard output' if output == '-' else output}{shown}")
+        console.note(f"rnecli: {model.dof} joints, derivatives: {summary.info.derivatives}; {wrote} in "
+                     f"{summary.elapsed:.3g} s")
         if recorder is not None:
-            click.echo(f"rnecli: {recorder.description()}", err=True)
+            console.note(f"rnecli: {recorder.description()}")
     report = session.report()
-    if not quiet:
-        click.echo(report.format(analysis.report_format), err=True)
+    console.note(report.format(analysis.report_format, width=table_width()))
     session.write(report_path=analysis.report_path, fit_path=analysis.fit_friction_path, robot=robot,
                   trajectory=trajectory)
     if plotter is not None:
         plotter.write(plot.plot_path, report=report)
+    if analysis.report_format != "json":
+        console.note(verdict_line("rnecli", report.violations, analysis.fail_on_limit))
     if analysis.fail_on_limit and not report.passed:
         if quiet or analysis.report_format == "json":  # the table did not list them
             from ..analysis import violation_line
 
-            click.echo(f"rnecli: {len(report.violations)} limit(s) exceeded:", err=True)
+            console.emit(f"rnecli: {len(report.violations)} limit(s) exceeded:")
             for violation in report.violations:
-                click.echo(violation_line(violation), err=True)
+                console.emit(violation_line(violation))
         ctx.exit(EXIT_LIMIT_EXCEEDED)
+
 
 
 def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output) -> tuple[dict, dict]:
@@ -200,7 +234,7 @@ def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output)
     from ..io import is_message_log
 
     mcap_input = is_message_log(trajectory)  # MCAP, or a bag: the same reader options
-    mcap_output = str(output).lower().endswith(".mcap")
+    mcap_output = output is not None and str(output).lower().endswith(".mcap")
     read_options: dict = {}
     writer_options: dict = {}
     if mcap_out.copy_input and not (str(trajectory).lower().endswith(".mcap") and mcap_output):

@@ -46,15 +46,22 @@ def _is_log(path: Path) -> bool:
     return path.is_dir() or path.name == "metadata.yaml" or path.suffix.lower() in (".mcap", ".db3", ".bag")
 
 
-def load_robot(path, params=None, *, xacro_args=None, package_paths=()) -> RobotModel:
+def load_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads=()) -> RobotModel:
     """Load a robot file by its extension: ``.urdf`` (or ``.xml``), a DH ``.toml``, a ``.xacro``
     (with ``xacro_args``: NAME → VALUE), or a bag / MCAP log's ``/robot_description``.
 
     ``params``: an optional parameter-override TOML file (see :mod:`rnecli.loaders.params`).
     ``package_paths``: folders where ROS packages are looked for (:mod:`rnecli.loaders.packages`).
+    ``payloads``: more payloads, added after the file's, each a ``[[payload]]`` table as a dict
+    (``link``, ``mass`` kg, optional ``offset`` m and ``inertia``; see the params module), e.g. from
+    ``--payload LINK MASS [CX CY CZ]``.
     """
     description = read_description(path, xacro_args=xacro_args, package_paths=package_paths)
     if params is not None:
         from .params import apply_params
         description = apply_params(description, params)
+    if payloads:
+        from .params import apply_params_data
+        description = apply_params_data(description, {"payload": [dict(p) for p in payloads]}, "--payload",
+                                        payload_prefix="cli-payload")
     return build_model(description)
