@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -28,6 +29,19 @@ def assert_one_line_input_error(call, path, expected):
 def sample_robots(*suffixes):
     """Every sample robot file with one of ``suffixes``: new robots are covered automatically."""
     return sorted(p for s in suffixes for p in SAMPLE_DATA.glob(f"*{s}"))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _isolated_model_cache(tmp_path_factory):
+    """Every test (and every process a test starts) caches robot models in a folder of its own,
+    never in the user's ~/.cache/rnecli."""
+    previous = os.environ.get("XDG_CACHE_HOME")
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("xdg-cache"))
+    yield
+    if previous is None:
+        os.environ.pop("XDG_CACHE_HOME", None)
+    else:
+        os.environ["XDG_CACHE_HOME"] = previous
 
 
 @pytest.fixture

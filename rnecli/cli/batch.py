@@ -8,8 +8,8 @@ import click
 from .. import defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, mcap_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, cache_option, mcap_options,
+                      model_cache, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -31,6 +31,7 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
 @analysis_options(batch=True)
 @mcap_options(batch=True)
 @quiet_option("Print only failures (and no progress).")
+@cache_option()
 @click.pass_context
 def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_existing, quiet,
           **_):  # the torque model, analysis and MCAP values: read back as the groups' objects
@@ -67,6 +68,11 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     extension = "." + output_format
     if extension not in RESULT_FORMATS:
         raise click.BadParameter(f"this build writes {', '.join(RESULT_FORMATS)} only", param_hint="--output-format")
+    if model_cache(ctx) is False:  # --no-cache: this process and the local workers it starts (they inherit it)
+        import os
+
+        from ..loaders.cache import ENVIRONMENT_OFF
+        os.environ[ENVIRONMENT_OFF] = "1"
     model = batch_lib.load_model(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from .options import params_option
+from .options import cache_option, model_cache, params_option
 
 
 def _fmt_limit(value, unit):
@@ -16,7 +16,9 @@ def _fmt_limit(value, unit):
 @click.command()
 @click.argument("robot", type=click.Path(dir_okay=False))
 @params_option()
-def info(robot, params):
+@cache_option()
+@click.pass_context
+def info(ctx, robot, params, no_cache):
     """Describe ROBOT (a .urdf or DH .toml): joints, links, masses, limits and model warnings.
 
     The joint names are the ones trajectory columns must use ('position/<joint>'); the link
@@ -32,7 +34,7 @@ def info(robot, params):
     """
     from ..loaders import load_robot
 
-    model = load_robot(robot, params)
+    model = load_robot(robot, params, cache=model_cache(ctx))
     echo = click.echo
     echo(f"robot: {model.name}  ({robot})")
     echo(f"base link: {model.base_link}")

@@ -499,3 +499,20 @@ def performance_options() -> Decorator:
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
     )
+
+
+# ----- the model cache -----------------------------------------------------------------------------
+
+
+def cache_option() -> Decorator:
+    """--no-cache, on every command that loads a robot (see :mod:`rnecli.loaders.cache`)."""
+    return click.option("--no-cache", "no_cache", is_flag=True,
+                        help="Build the robot model from its files instead of reusing the one an earlier run "
+                             "stored in the cache folder ($XDG_CACHE_HOME/rnecli, default ~/.cache/rnecli); the "
+                             "results are the same either way. RNECLI_NO_CACHE=1 does the same for every run.")
+
+
+def model_cache(ctx: click.Context) -> bool | None:
+    """``load_robot``'s ``cache`` argument for this command: False with --no-cache, else None
+    (on, unless RNECLI_NO_CACHE says otherwise)."""
+    return False if ctx.params.get("no_cache") else None

@@ -8,6 +8,7 @@ import click
 from .common import refuse_overwriting, sidecar, warn_model
 from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_option, rerun_options,
                       retime_limit_options, torque_model_options)
+from .options import cache_option, model_cache
 
 
 @click.command("retime")
@@ -20,6 +21,7 @@ from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_opt
 @torque_model_options(path=True)
 @quiet_option("Print nothing on success.")
 @rerun_options()
+@cache_option()
 @click.pass_context
 def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: read back as the groups' objects
     """The time-optimal trajectory of ROBOT along PATH, under its joint limits (toppra).
@@ -58,7 +60,7 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
     ctx.meta["rnecli.stdout_output"] = output == "-"
     refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params},
                        {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path})
-    model = load_robot(robot, model_options.params)
+    model = load_robot(robot, model_options.params, cache=model_cache(ctx))
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     recorder = rerun.recorder(model, robot, options)  # a viewer that cannot start fails now

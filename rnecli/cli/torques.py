@@ -11,6 +11,7 @@ from .common import refuse_overwriting, sidecar, warn_model
 from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
                       analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
                       rerun_options, retime_limit_options, torque_model_options)
+from .options import cache_option, model_cache
 from .retime import print_retime_summary
 
 
@@ -28,6 +29,7 @@ from .retime import print_retime_summary
 @rerun_options()
 @analysis_options()
 @performance_options()
+@cache_option()
 @click.pass_context
 def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other values: read back as the groups' objects
     """Joint torques (N·m) and forces (N) of ROBOT along TRAJECTORY.
@@ -81,7 +83,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
                        {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
                         "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path})
-    model = load_robot(robot, model_options.params)
+    model = load_robot(robot, model_options.params, cache=model_cache(ctx))
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
