@@ -163,7 +163,7 @@ def test_result_columns_with_extras_and_wrenches(tmp_path):
                       "gravity/j2"] + [f"force/{j}/{a}" for j in ("j1", "j2") for a in "xyz"] + \
                      [f"moment/{j}/{a}" for j in ("j1", "j2") for a in "xyz"]
     row = path.read_text().splitlines()[2].split(",")
-    assert row[7:13] == ["6", "7", "8", "9", "10", "11"]
+    assert row[7:13] == ["6.0", "7.0", "8.0", "9.0", "10.0", "11.0"]  # floats look like floats (issue 14 item 4)
 
 
 def test_atomic_output(tmp_path):

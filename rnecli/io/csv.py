@@ -104,10 +104,23 @@ def _batch_column(batch, name: str, source, first_row: int) -> np.ndarray:
     """Column ``name`` of a parsed record batch as float64; an empty cell is an error naming its row."""
     values = batch.column(name)
     if values.null_count:
-        bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
+        bad = next(k for k, valid in enumerate(values.is_valid().to_pylist()) if not valid)
         raise InputError(source, f"row {first_row + bad}, column '{name}'",
                          "expected a finite number, got an empty or NaN cell")
-    return values.to_numpy(zero_copy_only=False)
+    return float64_view(values)
+
+
+def float64_view(values) -> np.ndarray:
+    """A pyarrow float64 array without nulls as a read-only numpy view of its data buffer. (Why not
+    ``to_numpy``: pyarrow then imports pandas when it is installed, ~0.5 s of a small run.)"""
+    return np.frombuffer(values.buffers()[1], dtype=np.float64, count=len(values), offset=8 * values.offset)
+
+
+def float64_array(values: np.ndarray):
+    """A contiguous float64 numpy array as a pyarrow array, zero-copy (``pa.array`` would import pandas)."""
+    import pyarrow as pa
+
+    return pa.Array.from_buffers(pa.float64(), values.shape[0], [None, pa.py_buffer(values)])
 
 
 def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
@@ -182,7 +195,7 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
         if rows == 0:
             continue
         if time_column:
-            time = _batch_column(batch, time_column, source, first_row)
+            time = _batch_column(batch, time_column, source, first_row).copy()  # a writable array of its own
             check_time(time, source, first_row=first_row, column=time_column)
             if last_time is not None and not time[0] > last_time:
                 raise InputError(source, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
@@ -278,16 +291,12 @@ class CsvResultWriter:
         import collections
         from concurrent.futures import ThreadPoolExecutor
 
-        import pyarrow as pa
         import pyarrow.csv as pacsv
 
-        self._handle = self._output.__enter__()
-        self._schema = pa.schema([(c, pa.float64()) for c in self.columns])
+        header = header_line(self.columns)  # a bad name fails before the output is opened
         self._options = pacsv.WriteOptions(include_header=False, quoting_style="none", batch_size=8192)
-        header = pa.BufferOutputStream()
-        pacsv.write_csv(self._schema.empty_table(), header, pacsv.WriteOptions(
-            include_header=True, quoting_style="none", quoting_header="none"))
-        self._handle.write(header.getvalue())
+        self._handle = self._output.__enter__()
+        self._handle.write(header)
         # Formatting doubles is most of a CSV job's time; pyarrow does it without the GIL, so
         # ``threads`` background threads format chunks into text while the caller reads and
         # computes the next ones; the texts are written in order. At most ``threads`` + 1 chunks are
@@ -296,32 +305,34 @@ class CsvResultWriter:
         self._pending = collections.deque()
         return self
 
-    def _format(self, batch):
+    def _format(self, arrays):
+        """One chunk's columns (contiguous float64 numpy arrays) as CSV text: shortest round-trip
+        doubles, with ``.0`` on those that would otherwise look like integers (see :func:`float_column`)."""
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
+        batch = pa.RecordBatch.from_arrays([float_column(a) for a in arrays], names=self.columns)
         sink = pa.BufferOutputStream()
         pacsv.write_csv(batch, sink, self._options)
         return sink.getvalue()
 
     def write(self, chunk) -> None:
-        import pyarrow as pa
-
         time = chunk["time"]
         if self.absolute_time and chunk.get("time_ns") is not None:
             time = np.asarray(chunk["time_ns"]) / 1e9
         arrays = [np.ascontiguousarray(time, dtype=float)]
         for quantity in self.quantities + self.extra:
-            values = chunk[quantity]
-            arrays += [np.ascontiguousarray(values[:, j]) for j in range(values.shape[1])]
+            values = np.asarray(chunk[quantity], dtype=float)
+            arrays += list(values.T.copy())  # one transposing copy: every column contiguous
         if self.wrenches:
             for kind in ("force", "moment"):
-                values = chunk[kind]
-                arrays += [np.ascontiguousarray(values[:, j, k]) for j in range(values.shape[1]) for k in range(3)]
-        batch = pa.RecordBatch.from_arrays(arrays, schema=self._schema)
+                values = np.asarray(chunk[kind], dtype=float)
+                arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
+        if len(arrays) != len(self.columns):
+            raise ValueError(f"CsvResultWriter: {len(arrays)} columns for a header of {len(self.columns)}")
         if self._pool is None:
             raise RuntimeError("CsvResultWriter.write() outside its with block")
-        self._pending.append(self._pool.submit(self._format, batch))
+        self._pending.append(self._pool.submit(self._format, arrays))
         while len(self._pending) > self.threads:
             self._write_oldest()
         self.rows += arrays[0].shape[0]
@@ -347,3 +358,33 @@ class CsvResultWriter:
         finally:
             self._output.__exit__(exc_type, exc, tb)
         return False
+
+
+def float_column(values: np.ndarray):
+    """A float64 column as pyarrow will write it: its shortest round-trip text, and ``.0`` after
+    the numbers pyarrow writes like integers (``0``, ``-0``, ``2``; not ``1e+16``, which has its
+    exponent). Why: readers that guess a column's type from its first rows (polars: 100 rows,
+    DuckDB: 20 480) take a column of ``0`` for integers and then fail on, or silently round, the
+    later values; every cell of a float column must look like a float. Columns without an integral
+    value stay plain doubles (pyarrow formats them directly); the others become text, formatted
+    by the same cast that pyarrow's CSV writer applies, so every other number is unchanged."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    array = float64_array(np.ascontiguousarray(values, dtype=np.float64))
+    with np.errstate(invalid="ignore"):
+        if not np.any(np.trunc(values) == values):  # nan and ±inf compare false or are skipped below
+            return array
+    # (No pyarrow scalar here, such as a ".0" argument: making one imports pandas.)
+    return pc.replace_substring_regex(pc.cast(array, pa.string()), pattern=r"^(-?[0-9]+)$", replacement=r"\1.0")
+
+
+def header_line(columns) -> bytes:
+    """The CSV header, names unquoted (as pyarrow's ``quoting_header="none"`` writes it, without
+    pyarrow: its ``write_csv`` of an empty table imports pandas). A name holding a comma, a quote
+    or a line break cannot be written unquoted: that is bad input naming the column."""
+    for name in columns:
+        if any(c in name for c in ',"\r\n'):
+            raise InputError(None, f"output column '{name}'", "a name with a comma, a quote or a line break "
+                             "cannot be a CSV header")
+    return (",".join(columns) + "\n").encode()
