@@ -71,6 +71,12 @@ def _header_preview(columns, shown=5) -> str:
 
 def _first_bad_cell(path, column_names, first_data_line=2):
     """Slow path, on error only: the first (row, column, text) that is not a finite float."""
+    import sys
+
+    try:  # a field may be as long as a line (the module's default limit, 128 KiB, raised _csv.Error)
+        pycsv.field_size_limit(sys.maxsize)
+    except OverflowError:
+        pycsv.field_size_limit(2**31 - 1)
     with open(path, newline="", encoding="utf-8-sig") as handle:
         reader = pycsv.reader(handle)
         header = [h.strip() for h in next(reader)]
@@ -160,42 +166,68 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
     parse = pacsv.ParseOptions(newlines_in_values=False)
     options = pacsv.ReadOptions(column_names=header, use_threads=True, block_size=block_size + 1)
 
-    def batches():
-        """The file's data rows as record batches, parsed one block of lines at a time. (pyarrow's
-        own streaming reader reads ahead without bound when the consumer is slower than the disk:
-        its memory grew with the file's length.)"""
+    engine = _polars_parser(header, used) if _use_polars(path) else None
+
+    def blocks():
+        """The file's data rows, one block of whole lines (about ``block_size`` bytes) at a time.
+        (pyarrow's own streaming reader reads ahead without bound when the consumer is slower than
+        the disk: its memory grew with the file's length.) A line longer than a block is read whole,
+        however long: memory then grows to that line's length, never beyond."""
         with open(path, "rb") as handle:
             handle.readline()  # the header, parsed above
             leftover = b""
             while True:
                 data = handle.read(block_size)
+                long_line = False
                 if data:
-                    data = leftover + data
                     cut = data.rfind(b"\n") + 1
-                    if cut == 0:  # one very long line: read on
-                        leftover = data
-                        continue
+                    if cut == 0:  # a line longer than a block: gather its parts (no quadratic copying)
+                        parts = [leftover, data]
+                        while cut == 0 and data:
+                            data = handle.read(block_size)
+                            parts.append(data)
+                            cut = data.rfind(b"\n") + 1
+                        data = b"".join(parts)
+                        cut = data.rfind(b"\n") + 1 or len(data)
+                        long_line = True
+                    else:
+                        data = leftover + data
+                        cut += len(leftover)
                     block, leftover = data[:cut], data[cut:]
                 elif leftover.strip():
                     block, leftover = leftover, b""
                 else:
                     return
-                try:
-                    table = pacsv.read_csv(pa.py_buffer(block), read_options=options, parse_options=parse,
-                                           convert_options=convert)
-                except (pa.ArrowInvalid, pa.ArrowKeyError) as error:
-                    raise _conversion_error(path, used, error) from None
-                yield from table.to_batches()
+                yield block, long_line
+
+    def parsed():
+        """(rows, column) per parsed unit of a block; ``column(name, first_row)`` is a float64 array
+        (an empty cell is an error naming its row)."""
+        for block, long_line in blocks():
+            columns = engine(block) if engine is not None else None
+            if columns is not None:
+                yield len(columns[used[0]]), lambda name, first_row, columns=columns: columns[name]
+                continue
+            # pyarrow: the reference behaviour, and every message about a bad cell.
+            read_options = options
+            if long_line:  # a line longer than pyarrow's block would "straddle" two: make the block hold it
+                read_options = pacsv.ReadOptions(column_names=header, use_threads=True, block_size=len(block) + 1)
+            try:
+                table = pacsv.read_csv(pa.py_buffer(block), read_options=read_options, parse_options=parse,
+                                       convert_options=convert)
+            except (pa.ArrowInvalid, pa.ArrowKeyError) as error:
+                raise _conversion_error(path, used, error) from None
+            for batch in table.to_batches():
+                yield batch.num_rows, lambda name, first_row, batch=batch: _batch_column(batch, name, source, first_row)
 
     first_row = 2  # the first data row's line number (the header is line 1)
     last_time = None
     carry = None  # rows read but not yet yielded: chunks are exactly ``chunk_rows`` long (the last may be shorter)
-    for batch in batches():
-        rows = batch.num_rows
+    for rows, column in parsed():
         if rows == 0:
             continue
         if time_column:
-            time = _batch_column(batch, time_column, source, first_row).copy()  # a writable array of its own
+            time = column(time_column, first_row).copy()  # a writable array of its own
             check_time(time, source, first_row=first_row, column=time_column)
             if last_time is not None and not time[0] > last_time:
                 raise InputError(source, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
@@ -208,7 +240,7 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             if quantity == "position" or present[quantity]:
                 values = np.empty((rows, len(joints)))  # (T, 0) when the file has none of the joints wanted
                 for k, joint in enumerate(joints):
-                    values[:, k] = _batch_column(batch, layout[quantity][joint], source, first_row)
+                    values[:, k] = column(layout[quantity][joint], first_row)
                 check_finite(values, [layout[quantity][j] for j in joints], source, None, first_row=first_row)
                 series[quantity] = values
         first_row += rows
@@ -224,6 +256,60 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             carry = {key: value[start:] for key, value in series.items()}
     if carry is not None:
         yield _trajectory_chunk(carry, 0, carry["time"].shape[0], joints, source, file_joints)
+
+
+#: Files at least this large are parsed with polars when it is installed (several times faster than
+#: pyarrow's CSV parser on numeric blocks); smaller ones with pyarrow alone, which a run imports
+#: anyway for writing, so a small run does not pay for importing both.
+POLARS_FROM_BYTES = 16 << 20
+
+
+def _use_polars(path) -> bool:
+    import os
+
+    try:
+        return os.path.getsize(path) >= POLARS_FROM_BYTES
+    except OSError:
+        return False
+
+
+def _polars_parser(header, used):
+    """A block parser with polars, or None when polars is not installed. It returns {column: float64
+    array} only where its result is certain to be pyarrow's: the block has no quote character, every
+    used cell parsed to a finite number, and every row has the header's field count (its last field
+    is read too, and must be non-empty). Anything else returns None and the block goes to pyarrow,
+    so a bad file gets exactly the same message either way. (Both parse decimal text to the
+    correctly rounded double: the values are the same bits.)"""
+    try:
+        import polars as pl
+    except ImportError:
+        return None
+    indices = sorted({header.index(c) for c in used} | {len(header) - 1})
+    names = [header[k] for k in indices]
+    last = header[-1]
+    types = {name: (pl.Float64 if name in used else pl.String) for name in names}
+
+    def parse(block: bytes):
+        if b'"' in block:
+            return None
+        try:
+            frame = pl.read_csv(block, has_header=False, new_columns=list(header), columns=indices,
+                                schema_overrides=types)
+        except Exception:  # noqa: BLE001 — whatever polars refuses, pyarrow reports precisely
+            return None
+        if frame.width != len(names) or any(count for count in frame.null_count().row(0)):
+            return None
+        if last not in used and frame[last].str.len_bytes().min() == 0:
+            return None
+        columns = {}
+        for name in used:
+            values = frame[name].to_numpy()
+            if values.dtype != np.float64 or not np.isfinite(values).all():
+                return None
+            columns[name] = values
+        return columns
+
+    return parse
 
 
 def _trajectory_chunk(series, start, stop, joints, source, file_joints) -> Trajectory:
