@@ -17,11 +17,20 @@ class Peak:
         self.time = np.full(n, time, dtype=float)
 
     def update(self, values, time):
-        k = np.argmax(values, axis=0)  # first occurrence within the chunk
-        best = values[k, np.arange(values.shape[1])]
+        # The chunk's maxima first (a fast reduction down the rows); the first occurrence (argmax,
+        # which copies the columns) only for the columns that beat their running peak, which after
+        # the first chunks is few or none. Same result as argmax everywhere: a column with a NaN
+        # has a NaN maximum and never counts as better, as argmax's NaN never did.
+        best = values.max(axis=0)
         better = best > self.value  # strictly: an equal later value keeps the earlier time
-        self.value = np.where(better, best, self.value)
-        self.time = np.where(better, time[k], self.time)
+        if not better.any():
+            return
+        columns = np.flatnonzero(better)
+        k = np.argmax(values[:, columns], axis=0)  # first occurrence within the chunk
+        self.value = self.value.copy()
+        self.time = self.time.copy()
+        self.value[columns] = best[columns]
+        self.time[columns] = time[k]
 
 
 class FirstTime:
@@ -31,7 +40,10 @@ class FirstTime:
         self.time = np.full(n, np.nan)
 
     def update(self, mask, time):
-        hit = mask.any(axis=0) & np.isnan(self.time)
+        unset = np.isnan(self.time)
+        if not unset.any():
+            return  # every column's first time is known
+        hit = mask.any(axis=0) & unset
         if hit.any():
             k = np.argmax(mask, axis=0)
             self.time = np.where(hit, time[k], self.time)
@@ -46,12 +58,22 @@ class Trapezoid:
         self._f = None
 
     def update(self, time, values):
-        if self._t is not None:
-            time = np.concatenate([[self._t], time])
-            values = np.concatenate([self._f[None, :], values])
-        if time.shape[0] > 1:
-            dt = np.diff(time)[:, None]
-            self.total += (0.5 * dt * (values[:-1] + values[1:])).sum(axis=0)
+        # Σ ½·dt_i·(f_i + f_{i+1}) over the intervals, the one from the previous chunk's last sample
+        # first: the same operations in the same order as on the concatenated samples (products
+        # commute exactly; the column sums run down the rows), without copying the chunk twice.
+        edge = self._t is not None
+        intervals = time.shape[0] - 1 + edge
+        if intervals > 0:
+            sums = np.empty((intervals, values.shape[1]))
+            dt = np.empty(intervals)
+            if edge:
+                np.add(self._f, values[0], out=sums[0])
+                dt[0] = time[0] - self._t
+            np.add(values[:-1], values[1:], out=sums[edge:])
+            np.subtract(time[1:], time[:-1], out=dt[edge:])
+            dt *= 0.5
+            sums *= dt[:, None]
+            self.total += sums.sum(axis=0)
         self._t, self._f = time[-1], values[-1].copy()
 
 

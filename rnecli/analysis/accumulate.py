@@ -63,6 +63,9 @@ class ReportAccumulator:
         self.velocity_limit = _finite_limit(model.velocity_limit[ind])
         self.lower = np.asarray(model.lower[ind], float)
         self.upper = np.asarray(model.upper[ind], float)
+        self._effort_limited = bool(np.isfinite(self.effort_limit).any())
+        self._velocity_limited = bool(np.isfinite(self.velocity_limit).any())
+        self._position_limited = bool((self.lower > -np.inf).any() or (self.upper < np.inf).any())
         self.samples = 0
         self.t0: float | None = None  # s, the first and the last sample's time
         self.t_end: float | None = None
@@ -117,16 +120,22 @@ class ReportAccumulator:
         self.min_power.update(-power, t)
         self.max_q.update(q, t)
         self.min_q.update(-q, t)
-        self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
-        self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
-        above, below = q > self.upper, q < self.lower
-        self.first_above.update(above, t)
-        self.first_below.update(below, t)
+        # A limit that is infinite everywhere is never exceeded: its comparisons are skipped.
+        if self._effort_limited:
+            self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
+        if self._velocity_limited:
+            self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
         stacked = np.empty((t.shape[0], 4 * n))
-        stacked[:, :n] = tau * tau
+        np.multiply(tau, tau, out=stacked[:, :n])
         stacked[:, n:2 * n] = power
-        stacked[:, 2 * n:3 * n] = np.maximum(power, 0.0)
-        stacked[:, 3 * n:] = above | below
+        np.maximum(power, 0.0, out=stacked[:, 2 * n:3 * n])
+        if self._position_limited:
+            above, below = q > self.upper, q < self.lower
+            self.first_above.update(above, t)
+            self.first_below.update(below, t)
+            stacked[:, 3 * n:] = above | below
+        else:
+            stacked[:, 3 * n:] = 0.0
         self.integrals.update(t, stacked)
 
         if self.has_measured and traj.effort is not None:
