@@ -21,16 +21,30 @@ class Peak:
         # which copies the columns) only for the columns that beat their running peak, which after
         # the first chunks is few or none. Same result as argmax everywhere: a column with a NaN
         # has a NaN maximum and never counts as better, as argmax's NaN never did.
-        best = values.max(axis=0)
-        better = best > self.value  # strictly: an equal later value keeps the earlier time
+        better = column_max(values) > self.value  # strictly: an equal later value keeps the earlier time
         if not better.any():
             return
         columns = np.flatnonzero(better)
         k = np.argmax(values[:, columns], axis=0)  # first occurrence within the chunk
         self.value = self.value.copy()
         self.time = self.time.copy()
-        self.value[columns] = best[columns]
+        self.value[columns] = values[k, columns]  # argmax's own sample (of ±0, the first one's sign)
         self.time[columns] = time[k]
+
+
+def column_max(values: np.ndarray) -> np.ndarray:
+    """``values.max(axis=0)`` of a (T, n) array, exactly, several times faster for few columns: the
+    reduction down the rows runs an inner loop of n elements per row, whereas halving the rows with
+    element-wise maxima runs over long contiguous blocks. (The maximum does not depend on the order
+    of comparison; a NaN propagates either way.)"""
+    m = values
+    while m.shape[0] > 16:
+        half = m.shape[0] // 2
+        top = np.maximum(m[:half], m[half:2 * half])
+        if m.shape[0] % 2:
+            np.maximum(top[0], m[-1], out=top[0])
+        m = top
+    return m.max(axis=0)
 
 
 class FirstTime:
@@ -56,6 +70,8 @@ class Trapezoid:
         self.total = np.zeros(n)
         self._t = None
         self._f = None
+        self._sums: np.ndarray | None = None
+        self._dt: np.ndarray | None = None
 
     def update(self, time, values):
         # Σ ½·dt_i·(f_i + f_{i+1}) over the intervals, the one from the previous chunk's last sample
@@ -64,8 +80,7 @@ class Trapezoid:
         edge = self._t is not None
         intervals = time.shape[0] - 1 + edge
         if intervals > 0:
-            sums = np.empty((intervals, values.shape[1]))
-            dt = np.empty(intervals)
+            sums, dt = self._buffers(intervals, values.shape[1])
             if edge:
                 np.add(self._f, values[0], out=sums[0])
                 dt[0] = time[0] - self._t
@@ -75,6 +90,12 @@ class Trapezoid:
             sums *= dt[:, None]
             self.total += sums.sum(axis=0)
         self._t, self._f = time[-1], values[-1].copy()
+
+    def _buffers(self, rows: int, columns: int):
+        """Scratch arrays kept from chunk to chunk: a fresh one per chunk costs its page faults."""
+        if self._sums is None or self._sums.shape[0] < rows or self._sums.shape[1] != columns:
+            self._sums, self._dt = np.empty((rows, columns)), np.empty(rows)
+        return self._sums[:rows], self._dt[:rows]
 
 
 class Moments:

@@ -66,6 +66,7 @@ class ReportAccumulator:
         self._effort_limited = bool(np.isfinite(self.effort_limit).any())
         self._velocity_limited = bool(np.isfinite(self.velocity_limit).any())
         self._position_limited = bool((self.lower > -np.inf).any() or (self.upper < np.inf).any())
+        self._stacked: np.ndarray | None = None
         self.samples = 0
         self.t0: float | None = None  # s, the first and the last sample's time
         self.t_end: float | None = None
@@ -125,7 +126,9 @@ class ReportAccumulator:
             self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
         if self._velocity_limited:
             self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
-        stacked = np.empty((t.shape[0], 4 * n))
+        if self._stacked is None or self._stacked.shape[0] < t.shape[0]:
+            self._stacked = np.empty((t.shape[0], 4 * n))  # kept: a fresh one per chunk costs its page faults
+        stacked = self._stacked[:t.shape[0]]
         np.multiply(tau, tau, out=stacked[:, :n])
         stacked[:, n:2 * n] = power
         np.maximum(power, 0.0, out=stacked[:, 2 * n:3 * n])
