@@ -71,12 +71,26 @@ class Trapezoid:
         self._t = None
         self._f = None
         self._sums: np.ndarray | None = None
+        self._running: np.ndarray | None = None
+        self._rows: list[np.ndarray] = []
         self._dt: np.ndarray | None = None
 
     def update(self, time, values):
-        # Σ ½·dt_i·(f_i + f_{i+1}) over the intervals, the one from the previous chunk's last sample
-        # first: the same operations in the same order as on the concatenated samples (products
-        # commute exactly; the column sums run down the rows), without copying the chunk twice.
+        """Add one chunk: ``total += Σ ½·dt_i·(f_i + f_{i+1})`` over its intervals, the one from the
+        previous chunk's last sample first."""
+        self.start()
+        self.add(time, values)
+        self.finish()
+
+    def start(self) -> None:
+        """Begin a chunk given in several consecutive blocks of rows (:meth:`add` each, then :meth:`finish`)."""
+        self._running = None
+        self._rows = []
+
+    def add(self, time, values) -> None:
+        # The same operations in the same order as one update() on the concatenated rows: the
+        # products commute exactly, the column sums run down the rows, and the running sum of the
+        # blocks before is added to this block's first row before its sum, as the row sum would.
         edge = self._t is not None
         intervals = time.shape[0] - 1 + edge
         if intervals > 0:
@@ -88,12 +102,25 @@ class Trapezoid:
             np.subtract(time[1:], time[:-1], out=dt[edge:])
             dt *= 0.5
             sums *= dt[:, None]
-            self.total += sums.sum(axis=0)
+            if values.shape[1] == 1:  # numpy sums one column pairwise, not down the rows: keep the rows
+                self._rows.append(sums.copy())
+            else:
+                if self._running is not None:
+                    np.add(self._running, sums[0], out=sums[0])
+                self._running = sums.sum(axis=0)
         self._t, self._f = time[-1], values[-1].copy()
+
+    def finish(self) -> None:
+        if self._rows:
+            self._running = np.concatenate(self._rows).sum(axis=0)
+            self._rows = []
+        if self._running is not None:
+            self.total += self._running
+        self._running = None
 
     def _buffers(self, rows: int, columns: int):
         """Scratch arrays kept from chunk to chunk: a fresh one per chunk costs its page faults."""
-        if self._sums is None or self._sums.shape[0] < rows or self._sums.shape[1] != columns:
+        if self._sums is None or self._dt is None or self._sums.shape[0] < rows or self._sums.shape[1] != columns:
             self._sums, self._dt = np.empty((rows, columns)), np.empty(rows)
         return self._sums[:rows], self._dt[:rows]
 

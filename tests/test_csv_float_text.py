@@ -22,7 +22,8 @@ def at_rest_then_moving(path, samples=REST + 2000):
     moving = t > t[REST]
     q[moving, 0] = 0.7539 * np.sin(t[moving] - t[REST])
     q[moving, 1] = -0.25 * (t[moving] - t[REST]) ** 2
-    lines = ["time,position/joint1,position/joint2"] + [f"{a!r},{b!r},{c!r}" for a, b, c in zip(t.tolist(), q[:, 0].tolist(), q[:, 1].tolist())]
+    rows = zip(t.tolist(), q[:, 0].tolist(), q[:, 1].tolist())
+    lines = ["time,position/joint1,position/joint2"] + [f"{a!r},{b!r},{c!r}" for a, b, c in rows]
     path.write_text("\n".join(lines) + "\n")
 
 

@@ -33,6 +33,7 @@ from ..streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid
 from .report import JointReport, Report, ResidualReport, Violation, finite_or_none
 
 GAP_FACTOR = 1.5  # an interval longer than 1.5 × the median dt is a gap (a dropped sample gives 2×)
+SUB_BLOCK = 4096  # rows per pass of the per-sample statistics (the dynamics kernel's sub-chunk, too)
 
 
 def _finite_limit(values):
@@ -67,6 +68,7 @@ class ReportAccumulator:
         self._velocity_limited = bool(np.isfinite(self.velocity_limit).any())
         self._position_limited = bool((self.lower > -np.inf).any() or (self.upper < np.inf).any())
         self._stacked: np.ndarray | None = None
+        self.dof = n
         self.samples = 0
         self.t0: float | None = None  # s, the first and the last sample's time
         self.t_end: float | None = None
@@ -97,7 +99,6 @@ class ReportAccumulator:
         t = np.asarray(traj.time, float)
         tau = chunk.result.tau
         q, qd = traj.position, traj.velocity
-        n = self.model.dof
         if self.t0 is None:
             self.t0 = float(t[0])
             self.has_measured = traj.effort is not None
@@ -113,6 +114,27 @@ class ReportAccumulator:
         self.t_end = float(t[-1])
         self.samples += t.shape[0]
 
+        # The per-sample statistics, a sub-block of rows at a time: every temporary then stays in
+        # the CPU cache instead of streaming chunk-sized arrays through memory a dozen times (this
+        # was ~20 % of a CSV run). Peaks and first times do not depend on the split; the integrals
+        # carry their running sum from sub-block to sub-block, so every figure is the same bit for bit.
+        self.integrals.start()
+        for a in range(0, t.shape[0], SUB_BLOCK):
+            b = min(a + SUB_BLOCK, t.shape[0])
+            self._sub_block(t[a:b], tau[a:b], q[a:b], qd[a:b])
+        self.integrals.finish()
+
+        if self.has_measured and traj.effort is not None:
+            residual = traj.effort - tau
+            self.residual_peak.update(np.abs(residual), t)
+            self.residual_sq += (residual * residual).sum(axis=0)
+            self.residual_sum += residual.sum(axis=0)
+            self.moments.update(traj.effort, tau)
+        else:
+            self.has_measured = False
+
+    def _sub_block(self, t, tau, q, qd) -> None:
+        n = self.dof
         abs_tau, abs_qd = np.abs(tau), np.abs(qd)
         power = tau * qd  # W
         self.peak_effort.update(abs_tau, t)
@@ -127,7 +149,7 @@ class ReportAccumulator:
         if self._velocity_limited:
             self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
         if self._stacked is None or self._stacked.shape[0] < t.shape[0]:
-            self._stacked = np.empty((t.shape[0], 4 * n))  # kept: a fresh one per chunk costs its page faults
+            self._stacked = np.empty((t.shape[0], 4 * n))  # kept from block to block
         stacked = self._stacked[:t.shape[0]]
         np.multiply(tau, tau, out=stacked[:, :n])
         stacked[:, n:2 * n] = power
@@ -139,16 +161,7 @@ class ReportAccumulator:
             stacked[:, 3 * n:] = above | below
         else:
             stacked[:, 3 * n:] = 0.0
-        self.integrals.update(t, stacked)
-
-        if self.has_measured and traj.effort is not None:
-            residual = traj.effort - tau
-            self.residual_peak.update(np.abs(residual), t)
-            self.residual_sq += (residual * residual).sum(axis=0)
-            self.residual_sum += residual.sum(axis=0)
-            self.moments.update(traj.effort, tau)
-        else:
-            self.has_measured = False
+        self.integrals.add(t, stacked)
 
     def finish(self, summary=None) -> Report:
         t0, t_end = self.t0, self.t_end
