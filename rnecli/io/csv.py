@@ -190,10 +190,9 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
                         data = b"".join(parts)
                         cut = data.rfind(b"\n") + 1 or len(data)
                         long_line = True
-                    else:
-                        data = leftover + data
-                        cut += len(leftover)
-                    block, leftover = data[:cut], data[cut:]
+                        block, leftover = data[:cut], data[cut:]
+                    else:  # one copy of the block (a concatenation, then a slice, were two)
+                        block, leftover = b"".join((leftover, memoryview(data)[:cut])), data[cut:]
                 elif leftover.strip():
                     block, leftover = leftover, b""
                 else:
@@ -339,6 +338,10 @@ def read_csv_trajectory(path, *, require_time: bool = True) -> Trajectory:
     return concatenate(chunks)
 
 
+#: The fewest threads formatting CSV output (``--threads N`` asks for N).
+FORMAT_THREADS = 2
+
+
 def result_columns(joint_names, *, quantities, extra=(), wrenches=False) -> list[str]:
     """The output header: ``time``, per-joint quantities, extras, then wrench components."""
     columns = ["time"]
@@ -367,7 +370,10 @@ class CsvResultWriter:
         self.wrenches = wrenches
         self.columns = result_columns(self.joint_names, quantities=self.quantities, extra=self.extra,
                                       wrenches=wrenches)
-        self.threads = max(1, int(threads))
+        # At least two formatting threads: formatting doubles is the largest part of a CSV run, and
+        # pyarrow formats without the GIL, so a second thread uses the second core while the main
+        # one reads and computes (the output is the same for any number of threads).
+        self.threads = max(FORMAT_THREADS, int(threads))
         self._output = AtomicOutput(path)
         self._handle: IO[bytes] | None = None  # from __enter__
         self._pool: ThreadPoolExecutor | None = None  # the formatting threads, from __enter__
