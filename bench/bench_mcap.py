@@ -150,6 +150,9 @@ def main() -> None:
         build_input(source, args.messages)
         print(f"input: {args.messages} JointState messages, {source.stat().st_size / 2**20:.1f} MiB "
               f"(built in {time.perf_counter() - started:.1f} s)")
+        # A second run, as a user's is: the robot model comes from rnecli's model cache (one `info` fills it).
+        subprocess.run([sys.executable, "-m", "rnecli.cli", "info", str(ROBOT)], check=True, capture_output=True,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
         ours = [run_ours(source, folder / "ours.mcap") for _ in range(args.repeats)]
         ours_time = statistics.median(t for t, _ in ours)
         peak = max(m for _, m in ours)

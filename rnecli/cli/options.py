@@ -492,8 +492,8 @@ def performance_options() -> Decorator:
                      help="Progress bar on standard error [default: only when it is a terminal, never with --quiet]."),
         click.option("--threads", type=click.IntRange(min=1), default=defaults.THREADS, show_default=True,
                      help="Parallel workers: the dynamics run in N processes (this one and N-1 workers sharing "
-                          "memory) and CSV output is formatted on N threads (2 at least); results are identical for any N. "
-                          "Example: --threads 2 on a 2-core machine."),
+                          "memory) and CSV output is formatted on N threads (2 at least); results are identical "
+                          "for any N. Example: --threads 2 on a 2-core machine."),
         click.option("--chunk-size", type=click.IntRange(min=1), default=defaults.CHUNK_SAMPLES, show_default=True,
                      metavar="SAMPLES",
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
