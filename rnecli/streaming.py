@@ -17,11 +17,34 @@ class Peak:
         self.time = np.full(n, time, dtype=float)
 
     def update(self, values, time):
-        k = np.argmax(values, axis=0)  # first occurrence within the chunk
-        best = values[k, np.arange(values.shape[1])]
-        better = best > self.value  # strictly: an equal later value keeps the earlier time
-        self.value = np.where(better, best, self.value)
-        self.time = np.where(better, time[k], self.time)
+        # The chunk's maxima first (a fast reduction down the rows); the first occurrence (argmax,
+        # which copies the columns) only for the columns that beat their running peak, which after
+        # the first chunks is few or none. Same result as argmax everywhere: a column with a NaN
+        # has a NaN maximum and never counts as better, as argmax's NaN never did.
+        better = column_max(values) > self.value  # strictly: an equal later value keeps the earlier time
+        if not better.any():
+            return
+        columns = np.flatnonzero(better)
+        k = np.argmax(values[:, columns], axis=0)  # first occurrence within the chunk
+        self.value = self.value.copy()
+        self.time = self.time.copy()
+        self.value[columns] = values[k, columns]  # argmax's own sample (of ±0, the first one's sign)
+        self.time[columns] = time[k]
+
+
+def column_max(values: np.ndarray) -> np.ndarray:
+    """``values.max(axis=0)`` of a (T, n) array, exactly, several times faster for few columns: the
+    reduction down the rows runs an inner loop of n elements per row, whereas halving the rows with
+    element-wise maxima runs over long contiguous blocks. (The maximum does not depend on the order
+    of comparison; a NaN propagates either way.)"""
+    m = values
+    while m.shape[0] > 16:
+        half = m.shape[0] // 2
+        top = np.maximum(m[:half], m[half:2 * half])
+        if m.shape[0] % 2:
+            np.maximum(top[0], m[-1], out=top[0])
+        m = top
+    return m.max(axis=0)
 
 
 class FirstTime:
@@ -31,7 +54,10 @@ class FirstTime:
         self.time = np.full(n, np.nan)
 
     def update(self, mask, time):
-        hit = mask.any(axis=0) & np.isnan(self.time)
+        unset = np.isnan(self.time)
+        if not unset.any():
+            return  # every column's first time is known
+        hit = mask.any(axis=0) & unset
         if hit.any():
             k = np.argmax(mask, axis=0)
             self.time = np.where(hit, time[k], self.time)
@@ -44,15 +70,59 @@ class Trapezoid:
         self.total = np.zeros(n)
         self._t = None
         self._f = None
+        self._sums: np.ndarray | None = None
+        self._running: np.ndarray | None = None
+        self._rows: list[np.ndarray] = []
+        self._dt: np.ndarray | None = None
 
     def update(self, time, values):
-        if self._t is not None:
-            time = np.concatenate([[self._t], time])
-            values = np.concatenate([self._f[None, :], values])
-        if time.shape[0] > 1:
-            dt = np.diff(time)[:, None]
-            self.total += (0.5 * dt * (values[:-1] + values[1:])).sum(axis=0)
+        """Add one chunk: ``total += Σ ½·dt_i·(f_i + f_{i+1})`` over its intervals, the one from the
+        previous chunk's last sample first."""
+        self.start()
+        self.add(time, values)
+        self.finish()
+
+    def start(self) -> None:
+        """Begin a chunk given in several consecutive blocks of rows (:meth:`add` each, then :meth:`finish`)."""
+        self._running = None
+        self._rows = []
+
+    def add(self, time, values) -> None:
+        # The same operations in the same order as one update() on the concatenated rows: the
+        # products commute exactly, the column sums run down the rows, and the running sum of the
+        # blocks before is added to this block's first row before its sum, as the row sum would.
+        edge = self._t is not None
+        intervals = time.shape[0] - 1 + edge
+        if intervals > 0:
+            sums, dt = self._buffers(intervals, values.shape[1])
+            if edge:
+                np.add(self._f, values[0], out=sums[0])
+                dt[0] = time[0] - self._t
+            np.add(values[:-1], values[1:], out=sums[edge:])
+            np.subtract(time[1:], time[:-1], out=dt[edge:])
+            dt *= 0.5
+            sums *= dt[:, None]
+            if values.shape[1] == 1:  # numpy sums one column pairwise, not down the rows: keep the rows
+                self._rows.append(sums.copy())
+            else:
+                if self._running is not None:
+                    np.add(self._running, sums[0], out=sums[0])
+                self._running = sums.sum(axis=0)
         self._t, self._f = time[-1], values[-1].copy()
+
+    def finish(self) -> None:
+        if self._rows:
+            self._running = np.concatenate(self._rows).sum(axis=0)
+            self._rows = []
+        if self._running is not None:
+            self.total += self._running
+        self._running = None
+
+    def _buffers(self, rows: int, columns: int):
+        """Scratch arrays kept from chunk to chunk: a fresh one per chunk costs its page faults."""
+        if self._sums is None or self._dt is None or self._sums.shape[0] < rows or self._sums.shape[1] != columns:
+            self._sums, self._dt = np.empty((rows, columns)), np.empty(rows)
+        return self._sums[:rows], self._dt[:rows]
 
 
 class Moments:

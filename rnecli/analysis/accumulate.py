@@ -33,6 +33,7 @@ from ..streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid
 from .report import JointReport, Report, ResidualReport, Violation, finite_or_none
 
 GAP_FACTOR = 1.5  # an interval longer than 1.5 × the median dt is a gap (a dropped sample gives 2×)
+SUB_BLOCK = 4096  # rows per pass of the per-sample statistics (the dynamics kernel's sub-chunk, too)
 
 
 def _finite_limit(values):
@@ -63,6 +64,11 @@ class ReportAccumulator:
         self.velocity_limit = _finite_limit(model.velocity_limit[ind])
         self.lower = np.asarray(model.lower[ind], float)
         self.upper = np.asarray(model.upper[ind], float)
+        self._effort_limited = bool(np.isfinite(self.effort_limit).any())
+        self._velocity_limited = bool(np.isfinite(self.velocity_limit).any())
+        self._position_limited = bool((self.lower > -np.inf).any() or (self.upper < np.inf).any())
+        self._stacked: np.ndarray | None = None
+        self.dof = n
         self.samples = 0
         self.t0: float | None = None  # s, the first and the last sample's time
         self.t_end: float | None = None
@@ -93,7 +99,6 @@ class ReportAccumulator:
         t = np.asarray(traj.time, float)
         tau = chunk.result.tau
         q, qd = traj.position, traj.velocity
-        n = self.model.dof
         if self.t0 is None:
             self.t0 = float(t[0])
             self.has_measured = traj.effort is not None
@@ -109,25 +114,15 @@ class ReportAccumulator:
         self.t_end = float(t[-1])
         self.samples += t.shape[0]
 
-        abs_tau, abs_qd = np.abs(tau), np.abs(qd)
-        power = tau * qd  # W
-        self.peak_effort.update(abs_tau, t)
-        self.peak_velocity.update(abs_qd, t)
-        self.max_power.update(power, t)
-        self.min_power.update(-power, t)
-        self.max_q.update(q, t)
-        self.min_q.update(-q, t)
-        self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
-        self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
-        above, below = q > self.upper, q < self.lower
-        self.first_above.update(above, t)
-        self.first_below.update(below, t)
-        stacked = np.empty((t.shape[0], 4 * n))
-        stacked[:, :n] = tau * tau
-        stacked[:, n:2 * n] = power
-        stacked[:, 2 * n:3 * n] = np.maximum(power, 0.0)
-        stacked[:, 3 * n:] = above | below
-        self.integrals.update(t, stacked)
+        # The per-sample statistics, a sub-block of rows at a time: every temporary then stays in
+        # the CPU cache instead of streaming chunk-sized arrays through memory a dozen times (this
+        # was ~20 % of a CSV run). Peaks and first times do not depend on the split; the integrals
+        # carry their running sum from sub-block to sub-block, so every figure is the same bit for bit.
+        self.integrals.start()
+        for a in range(0, t.shape[0], SUB_BLOCK):
+            b = min(a + SUB_BLOCK, t.shape[0])
+            self._sub_block(t[a:b], tau[a:b], q[a:b], qd[a:b])
+        self.integrals.finish()
 
         if self.has_measured and traj.effort is not None:
             residual = traj.effort - tau
@@ -137,6 +132,36 @@ class ReportAccumulator:
             self.moments.update(traj.effort, tau)
         else:
             self.has_measured = False
+
+    def _sub_block(self, t, tau, q, qd) -> None:
+        n = self.dof
+        abs_tau, abs_qd = np.abs(tau), np.abs(qd)
+        power = tau * qd  # W
+        self.peak_effort.update(abs_tau, t)
+        self.peak_velocity.update(abs_qd, t)
+        self.max_power.update(power, t)
+        self.min_power.update(-power, t)
+        self.max_q.update(q, t)
+        self.min_q.update(-q, t)
+        # A limit that is infinite everywhere is never exceeded: its comparisons are skipped.
+        if self._effort_limited:
+            self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
+        if self._velocity_limited:
+            self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
+        if self._stacked is None or self._stacked.shape[0] < t.shape[0]:
+            self._stacked = np.empty((t.shape[0], 4 * n))  # kept from block to block
+        stacked = self._stacked[:t.shape[0]]
+        np.multiply(tau, tau, out=stacked[:, :n])
+        stacked[:, n:2 * n] = power
+        np.maximum(power, 0.0, out=stacked[:, 2 * n:3 * n])
+        if self._position_limited:
+            above, below = q > self.upper, q < self.lower
+            self.first_above.update(above, t)
+            self.first_below.update(below, t)
+            stacked[:, 3 * n:] = above | below
+        else:
+            stacked[:, 3 * n:] = 0.0
+        self.integrals.add(t, stacked)
 
     def finish(self, summary=None) -> Report:
         t0, t_end = self.t0, self.t_end

@@ -8,9 +8,9 @@ import click
 from .. import console, defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, TorqueModel, analysis_options, flag,
-                      jobs_option, log_reading_options, mcap_options, mcap_viewer_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, TorqueModel, analysis_options,
+                      cache_option, flag, jobs_option, log_reading_options, mcap_options, mcap_viewer_options,
+                      model_cache, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -34,6 +34,7 @@ from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, T
 @mcap_viewer_options(batch=True)
 @log_reading_options()
 @quiet_option("Print only failures (and no progress).")
+@cache_option()
 @click.pass_context
 def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_existing, quiet,
           **_):  # the torque model, analysis and MCAP values: read back as the groups' objects
@@ -80,6 +81,12 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     if given:
         raise click.BadParameter("is not a batch option (yet): put the payload in a --params file",
                                  param_hint="--payload" if given[0] == "payload_values" else "--payload-at")
+        raise click.BadParameter(f"this build writes {', '.join(RESULT_FORMATS)} only", param_hint="--output-format")
+    if model_cache(ctx) is False:  # --no-cache: this process and the local workers it starts (they inherit it)
+        import os
+
+        from ..loaders.cache import ENVIRONMENT_OFF
+        os.environ[ENVIRONMENT_OFF] = "1"
     model = batch_lib.load_model(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)

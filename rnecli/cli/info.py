@@ -8,8 +8,8 @@ from __future__ import annotations
 import click
 
 from .. import defaults
-from .options import (LogReading, RobotSource, format_option, log_reading_options, params_option,
-                      robot_source_options)
+from .options import (LogReading, RobotSource, cache_option, format_option, log_reading_options, model_cache,
+                      params_option, robot_source_options)
 
 ROBOT_SUFFIXES = (".urdf", ".xml", ".toml", ".xacro")
 
@@ -31,6 +31,7 @@ def _fmt_limit(value, unit):
 @log_reading_options()
 @format_option("info_format", defaults.INFO_FORMATS, defaults.INFO_FORMAT,
                "text: tables; json: one JSON document (robot, trajectory, or both).")
+@cache_option()
 @click.pass_context
 def info(ctx, robot, trajectory, params, info_format, **_):
     """Describe ROBOT (a .urdf, .xacro or DH .toml): joints, links, masses, limits and model
@@ -63,7 +64,7 @@ def info(ctx, robot, trajectory, params, info_format, **_):
     model = label = None
     if robot is not None:
         robot_file = ctx.with_resource(source.open(robot, None))
-        model = load_robot(robot_file.path, params)
+        model = load_robot(robot_file.path, params, cache=model_cache(ctx))
         label = robot_file.label
     if trajectory is not None:
         from ..io.log_info import describe_trajectory, format_description
@@ -72,7 +73,7 @@ def info(ctx, robot, trajectory, params, info_format, **_):
         if model is None and not trajectory.lower().endswith(".csv"):
             try:  # a bag's own robot, when it has one
                 robot_file = ctx.with_resource(source.open(None, trajectory))
-                model, label = load_robot(robot_file.path, params), robot_file.label
+                model, label = load_robot(robot_file.path, params, cache=model_cache(ctx)), robot_file.label
             except Exception:  # noqa: BLE001 - none, or unusable: the log is described without a model
                 model = None
         description = describe_trajectory(trajectory, model_joints=None if model is None else model.independent_names,

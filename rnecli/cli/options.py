@@ -106,7 +106,8 @@ def jobs_option(*, batch: bool = False) -> Decorator:
         default=None if batch else defaults.THREADS, show_default=not batch, metavar="N",
         help="Local worker processes (default: the number of cores; 1 runs in this process)." if batch else
              "Parallel workers: the dynamics run in N processes (this one and N-1 workers sharing memory) and CSV "
-             "output is formatted on N threads; results are identical for any N. Example: -j 2 on a 2-core machine.")
+             "output is formatted on N threads (2 at least); results are identical for any N. Example: -j 2 on a "
+             "2-core machine.")
 
 
 def quiet_option(help: str) -> Decorator:
@@ -779,6 +780,8 @@ def log_reading_options() -> Decorator:
                      help="CSV trajectories: the unit of the time column [default: a unit the header or a units "
                           "row names, else s; an implausible time step is a warning]."),
     )
+
+
 # ----- pictures ------------------------------------------------------------------------------------
 
 
@@ -819,6 +822,8 @@ def plot_option() -> Decorator:
              "has effort) against the effort limit and margin, and velocity against its limit, with the samples "
              "beyond the margin marked. .html: one self-contained page with the summary table (a CI artifact). "
              "Long logs are drawn as their min/max envelope, in bounded memory.")
+
+
 # ----- a part of the trajectory --------------------------------------------------------------------
 
 
@@ -856,3 +861,20 @@ def window_options() -> Decorator:
                      help="Use every N-th sample (of the --start/--end window), before velocities and accelerations "
                           "are derived: a quick look at a long log."),
     )
+
+
+# ----- the model cache -----------------------------------------------------------------------------
+
+
+def cache_option() -> Decorator:
+    """--no-cache, on every command that loads a robot (see :mod:`rnecli.loaders.cache`)."""
+    return click.option("--no-cache", "no_cache", is_flag=True,
+                        help="Build the robot model from its files instead of reusing the one an earlier run "
+                             "stored in the cache folder ($XDG_CACHE_HOME/rnecli, default ~/.cache/rnecli); the "
+                             "results are the same either way. RNECLI_NO_CACHE=1 does the same for every run.")
+
+
+def model_cache(ctx: click.Context) -> bool | None:
+    """``load_robot``'s ``cache`` argument for this command: False with --no-cache, else None
+    (on, unless RNECLI_NO_CACHE says otherwise)."""
+    return False if ctx.params.get("no_cache") else None

@@ -8,9 +8,9 @@ import click
 from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
-from .options import (Analysis, Plot, RetimeLimits, Rerun, TorqueModel, analysis_options, output_option, plot_option,
-                      quiet_option,
-                      rerun_options, retime_limit_options, torque_model_options)
+from .options import (Analysis, Plot, RetimeLimits, Rerun, TorqueModel, analysis_options, cache_option, model_cache,
+                      output_option, plot_option, quiet_option, rerun_options, retime_limit_options,
+                      torque_model_options)
 
 
 @click.command("retime")
@@ -26,6 +26,7 @@ from .options import (Analysis, Plot, RetimeLimits, Rerun, TorqueModel, analysis
 @analysis_options(retime=True)
 @rerun_options()
 @plot_option()
+@cache_option()
 @click.pass_context
 def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: read back as the groups' objects
     """The time-optimal trajectory of ROBOT along PATH, under its joint limits (toppra).
@@ -80,7 +81,7 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
                        {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path,
                         "--report": analysis.report_path, "--plot": plot.plot_path})
     analysis.check_outputs(output)
-    model = load_robot(robot, model_options.params, payloads=model_options.payloads())
+    model = load_robot(robot, model_options.params, payloads=model_options.payloads(), cache=model_cache(ctx))
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     recorder = rerun.recorder(model, robot, options)  # a viewer that cannot start fails now

@@ -10,10 +10,10 @@ from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
 from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, Performance, Plot, RetimeLimits, Rerun,
-                      RobotSource, TorqueModel, ViewerError, Window, analysis_options, flag, log_reading_options,
-                      mcap_options, mcap_viewer_options, output_option, performance_options, plot_option, quiet_option,
-                      rerun_options, retime_limit_options, robot_source_options, torque_model_options, verbose_option,
-                      window_options)
+                      RobotSource, TorqueModel, ViewerError, Window, analysis_options, cache_option, flag,
+                      log_reading_options, mcap_options, mcap_viewer_options, model_cache, output_option,
+                      performance_options, plot_option, quiet_option, rerun_options, retime_limit_options,
+                      robot_source_options, torque_model_options, verbose_option, window_options)
 from .retime import print_retime_summary
 
 
@@ -41,6 +41,7 @@ from .retime import print_retime_summary
 @analysis_options()
 @plot_option()
 @performance_options()
+@cache_option()
 @click.pass_context
 def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the rest: read back as the groups' objects
     """Joint torques (N·m) and forces (N) of ROBOT along TRAJECTORY.
@@ -137,7 +138,7 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
                         "--report": analysis.report_path,
                         "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path,
                         "--plot": plot.plot_path})
-    model = load_robot(robot, model_options.params, payloads=model_options.payloads())
+    model = load_robot(robot, model_options.params, payloads=model_options.payloads(), cache=model_cache(ctx))
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)

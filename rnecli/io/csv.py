@@ -72,6 +72,12 @@ def _header_preview(columns, shown=5) -> str:
 def _first_bad_cell(path, column_names, first_data_line=2, dialect=None):
     """Slow path, on error only: the first (row, column, text) that is not a finite float.
     ``dialect``: the file's :class:`~rnecli.io.csv_dialects.CsvDialect` (its names, its units row)."""
+    import sys
+
+    try:  # a field may be as long as a line (the module's default limit, 128 KiB, raised _csv.Error)
+        pycsv.field_size_limit(sys.maxsize)
+    except OverflowError:
+        pycsv.field_size_limit(2**31 - 1)
     with open(path, newline="", encoding="utf-8-sig") as handle:
         reader = pycsv.reader(handle)
         header = [h.strip() for h in next(reader)]
@@ -111,10 +117,27 @@ def _batch_column(batch, name: str, source, first_row: int) -> np.ndarray:
     """Column ``name`` of a parsed record batch as float64; an empty cell is an error naming its row."""
     values = batch.column(name)
     if values.null_count:
-        bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
+        bad = next(k for k, valid in enumerate(values.is_valid().to_pylist()) if not valid)
         raise InputError(source, f"row {first_row + bad}, column '{name}'",
                          "expected a finite number, got an empty or NaN cell")
-    return values.to_numpy(zero_copy_only=False)
+    import pyarrow as pa  # (imported already by the reader that parsed the batch)
+
+    if pa.types.is_int64(values.type):  # integer nanosecond stamps (see read_csv_chunks): exact, as int64
+        return np.frombuffer(values.buffers()[1], dtype=np.int64, count=len(values), offset=8 * values.offset)
+    return float64_view(values)
+
+
+def float64_view(values) -> np.ndarray:
+    """A pyarrow float64 array without nulls as a read-only numpy view of its data buffer. (Why not
+    ``to_numpy``: pyarrow then imports pandas when it is installed, ~0.5 s of a small run.)"""
+    return np.frombuffer(values.buffers()[1], dtype=np.float64, count=len(values), offset=8 * values.offset)
+
+
+def float64_array(values: np.ndarray):
+    """A contiguous float64 numpy array as a pyarrow array, zero-copy (``pa.array`` would import pandas)."""
+    import pyarrow as pa
+
+    return pa.Array.from_buffers(pa.float64(), values.shape[0], [None, pa.py_buffer(values)])
 
 
 def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
@@ -167,50 +190,78 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
     parse = pacsv.ParseOptions(newlines_in_values=False)
     options = pacsv.ReadOptions(column_names=header, use_threads=True, block_size=block_size + 1)
 
-    def batches():
-        """The file's data rows as record batches, parsed one block of lines at a time. (pyarrow's
-        own streaming reader reads ahead without bound when the consumer is slower than the disk:
-        its memory grew with the file's length.)"""
+    # polars parses every used column as float64: not for integer nanosecond stamps (kept int64, exact).
+    engine = _polars_parser(header, used) if _use_polars(path) and not integer_ns else None
+
+    def blocks():
+        """The file's data rows, one block of whole lines (about ``block_size`` bytes) at a time.
+        (pyarrow's own streaming reader reads ahead without bound when the consumer is slower than
+        the disk: its memory grew with the file's length.) A line longer than a block is read whole,
+        however long: memory then grows to that line's length, never beyond."""
         with open(path, "rb") as handle:
             for _ in range(1 + dialect.skip_lines):
                 handle.readline()  # the header, parsed above (and a units row under it)
             leftover = b""
             while True:
                 data = handle.read(block_size)
+                long_line = False
                 if data:
-                    data = leftover + data
                     cut = data.rfind(b"\n") + 1
-                    if cut == 0:  # one very long line: read on
-                        leftover = data
-                        continue
-                    block, leftover = data[:cut], data[cut:]
+                    if cut == 0:  # a line longer than a block: gather its parts (no quadratic copying)
+                        parts = [leftover, data]
+                        while cut == 0 and data:
+                            data = handle.read(block_size)
+                            parts.append(data)
+                            cut = data.rfind(b"\n") + 1
+                        data = b"".join(parts)
+                        cut = data.rfind(b"\n") + 1 or len(data)
+                        long_line = True
+                        block, leftover = data[:cut], data[cut:]
+                    else:  # one copy of the block (a concatenation, then a slice, were two)
+                        block, leftover = b"".join((leftover, memoryview(data)[:cut])), data[cut:]
                 elif leftover.strip():
                     block, leftover = leftover, b""
                 else:
                     return
-                try:
-                    table = pacsv.read_csv(pa.py_buffer(block), read_options=options, parse_options=parse,
-                                           convert_options=convert)
-                except (pa.ArrowInvalid, pa.ArrowKeyError) as error:
-                    raise _conversion_error(path, used, error, dialect) from None
-                yield from table.to_batches()
+                yield block, long_line
+
+    def parsed():
+        """(rows, column) per parsed unit of a block; ``column(name, first_row)`` is a float64 array
+        (an empty cell is an error naming its row)."""
+        for block, long_line in blocks():
+            columns = engine(block) if engine is not None else None
+            if columns is not None:
+                yield len(columns[used[0]]), lambda name, first_row, columns=columns: columns[name]
+                continue
+            # pyarrow: the reference behaviour, and every message about a bad cell.
+            read_options = options
+            if long_line:  # a line longer than pyarrow's block would "straddle" two: make the block hold it
+                read_options = pacsv.ReadOptions(column_names=header, use_threads=True, block_size=len(block) + 1)
+            try:
+                table = pacsv.read_csv(pa.py_buffer(block), read_options=read_options, parse_options=parse,
+                                       convert_options=convert)
+            except (pa.ArrowInvalid, pa.ArrowKeyError) as error:
+                raise _conversion_error(path, used, error, dialect) from None
+            for batch in table.to_batches():
+                yield batch.num_rows, lambda name, first_row, batch=batch: _batch_column(batch, name, source, first_row)
 
     first_row = 2 + dialect.skip_lines  # the first data row's line number (the header is line 1)
     time_origin = None  # integer_ns: the first stamp
     last_time = None
     carry = None  # rows read but not yet yielded: chunks are exactly ``chunk_rows`` long (the last may be shorter)
-    for batch in batches():
-        rows = batch.num_rows
+    for rows, column in parsed():
         if rows == 0:
             continue
         if time_column:
-            time = _batch_column(batch, time_column, source, first_row)
+            time = column(time_column, first_row)
             if integer_ns:
                 stamps = time.astype(np.int64)
                 time_origin = int(stamps[0]) if time_origin is None else time_origin
                 time = (stamps - time_origin) / 1e9
             elif dialect.time_scale != 1.0:
                 time = time * dialect.time_scale  # --time-unit ms|us|ns: seconds from here on
+            else:
+                time = time.copy()  # a writable array of its own
             check_time(time, source, first_row=first_row, column=time_column)
             if last_time is not None and not time[0] > last_time:
                 raise InputError(source, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
@@ -225,7 +276,7 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             if quantity == "position" or present[quantity]:
                 values = np.empty((rows, len(joints)))  # (T, 0) when the file has none of the joints wanted
                 for k, joint in enumerate(joints):
-                    values[:, k] = _batch_column(batch, layout[quantity][joint], source, first_row)
+                    values[:, k] = column(layout[quantity][joint], first_row)
                 check_finite(values, [layout[quantity][j] for j in joints], source, None, first_row=first_row)
                 series[quantity] = values
         first_row += rows
@@ -241,6 +292,60 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             carry = {key: value[start:] for key, value in series.items()}
     if carry is not None:
         yield _trajectory_chunk(carry, 0, carry["time"].shape[0], joints, source, file_joints, dialect)
+
+
+#: Files at least this large are parsed with polars when it is installed (several times faster than
+#: pyarrow's CSV parser on numeric blocks); smaller ones with pyarrow alone, which a run imports
+#: anyway for writing, so a small run does not pay for importing both.
+POLARS_FROM_BYTES = 16 << 20
+
+
+def _use_polars(path) -> bool:
+    import os
+
+    try:
+        return os.path.getsize(path) >= POLARS_FROM_BYTES
+    except OSError:
+        return False
+
+
+def _polars_parser(header, used):
+    """A block parser with polars, or None when polars is not installed. It returns {column: float64
+    array} only where its result is certain to be pyarrow's: the block has no quote character, every
+    used cell parsed to a finite number, and every row has the header's field count (its last field
+    is read too, and must be non-empty). Anything else returns None and the block goes to pyarrow,
+    so a bad file gets exactly the same message either way. (Both parse decimal text to the
+    correctly rounded double: the values are the same bits.)"""
+    try:
+        import polars as pl
+    except ImportError:
+        return None
+    indices = sorted({header.index(c) for c in used} | {len(header) - 1})
+    names = [header[k] for k in indices]
+    last = header[-1]
+    types = {name: (pl.Float64 if name in used else pl.String) for name in names}
+
+    def parse(block: bytes):
+        if b'"' in block:
+            return None
+        try:
+            frame = pl.read_csv(block, has_header=False, new_columns=list(header), columns=indices,
+                                schema_overrides=types)
+        except Exception:  # noqa: BLE001 — whatever polars refuses, pyarrow reports precisely
+            return None
+        if frame.width != len(names) or any(count for count in frame.null_count().row(0)):
+            return None
+        if last not in used and frame[last].str.len_bytes().min() == 0:
+            return None
+        columns = {}
+        for name in used:
+            values = frame[name].to_numpy()
+            if values.dtype != np.float64 or not np.isfinite(values).all():
+                return None
+            columns[name] = values
+        return columns
+
+    return parse
 
 
 def _trajectory_chunk(series, start, stop, joints, source, file_joints, dialect=None) -> Trajectory:
@@ -268,6 +373,10 @@ def read_csv_trajectory(path, *, require_time: bool = True) -> Trajectory:
     if not chunks:
         raise InputError(str(path), None, "no data rows (expected at least one sample after the header)")
     return concatenate(chunks)
+
+
+#: The fewest threads formatting CSV output (``--threads N`` asks for N).
+FORMAT_THREADS = 2
 
 
 def result_columns(joint_names, *, quantities, extra=(), wrenches=False) -> list[str]:
@@ -298,7 +407,10 @@ class CsvResultWriter:
         self.wrenches = wrenches
         self.columns = result_columns(self.joint_names, quantities=self.quantities, extra=self.extra,
                                       wrenches=wrenches)
-        self.threads = max(1, int(threads))
+        # At least two formatting threads: formatting doubles is the largest part of a CSV run, and
+        # pyarrow formats without the GIL, so a second thread uses the second core while the main
+        # one reads and computes (the output is the same for any number of threads).
+        self.threads = max(FORMAT_THREADS, int(threads))
         self._output = AtomicOutput(path)
         self._handle: IO[bytes] | None = None  # from __enter__
         self._pool: ThreadPoolExecutor | None = None  # the formatting threads, from __enter__
@@ -308,16 +420,12 @@ class CsvResultWriter:
         import collections
         from concurrent.futures import ThreadPoolExecutor
 
-        import pyarrow as pa
         import pyarrow.csv as pacsv
 
-        self._handle = self._output.__enter__()
-        self._schema = pa.schema([(c, pa.float64()) for c in self.columns])
+        header = header_line(self.columns)  # a bad name fails before the output is opened
         self._options = pacsv.WriteOptions(include_header=False, quoting_style="none", batch_size=8192)
-        header = pa.BufferOutputStream()
-        pacsv.write_csv(self._schema.empty_table(), header, pacsv.WriteOptions(
-            include_header=True, quoting_style="none", quoting_header="none"))
-        self._handle.write(header.getvalue())
+        self._handle = self._output.__enter__()
+        self._handle.write(header)
         # Formatting doubles is most of a CSV job's time; pyarrow does it without the GIL, so
         # ``threads`` background threads format chunks into text while the caller reads and
         # computes the next ones; the texts are written in order. At most ``threads`` + 1 chunks are
@@ -326,32 +434,34 @@ class CsvResultWriter:
         self._pending = collections.deque()
         return self
 
-    def _format(self, batch):
+    def _format(self, arrays):
+        """One chunk's columns (contiguous float64 numpy arrays) as CSV text: shortest round-trip
+        doubles, with ``.0`` on those that would otherwise look like integers (see :func:`float_column`)."""
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
+        batch = pa.RecordBatch.from_arrays([float_column(a) for a in arrays], names=self.columns)
         sink = pa.BufferOutputStream()
         pacsv.write_csv(batch, sink, self._options)
         return sink.getvalue()
 
     def write(self, chunk) -> None:
-        import pyarrow as pa
-
         time = chunk["time"]
         if self.absolute_time and chunk.get("time_ns") is not None:
             time = np.asarray(chunk["time_ns"]) / 1e9
         arrays = [np.ascontiguousarray(time, dtype=float)]
         for quantity in self.quantities + self.extra:
-            values = chunk[quantity]
-            arrays += [np.ascontiguousarray(values[:, j]) for j in range(values.shape[1])]
+            values = np.asarray(chunk[quantity], dtype=float)
+            arrays += list(values.T.copy())  # one transposing copy: every column contiguous
         if self.wrenches:
             for kind in ("force", "moment"):
-                values = chunk[kind]
-                arrays += [np.ascontiguousarray(values[:, j, k]) for j in range(values.shape[1]) for k in range(3)]
-        batch = pa.RecordBatch.from_arrays(arrays, schema=self._schema)
+                values = np.asarray(chunk[kind], dtype=float)
+                arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
+        if len(arrays) != len(self.columns):
+            raise ValueError(f"CsvResultWriter: {len(arrays)} columns for a header of {len(self.columns)}")
         if self._pool is None:
             raise RuntimeError("CsvResultWriter.write() outside its with block")
-        self._pending.append(self._pool.submit(self._format, batch))
+        self._pending.append(self._pool.submit(self._format, arrays))
         while len(self._pending) > self.threads:
             self._write_oldest()
         self.rows += arrays[0].shape[0]
@@ -377,3 +487,33 @@ class CsvResultWriter:
         finally:
             self._output.__exit__(exc_type, exc, tb)
         return False
+
+
+def float_column(values: np.ndarray):
+    """A float64 column as pyarrow will write it: its shortest round-trip text, and ``.0`` after
+    the numbers pyarrow writes like integers (``0``, ``-0``, ``2``; not ``1e+16``, which has its
+    exponent). Why: readers that guess a column's type from its first rows (polars: 100 rows,
+    DuckDB: 20 480) take a column of ``0`` for integers and then fail on, or silently round, the
+    later values; every cell of a float column must look like a float. Columns without an integral
+    value stay plain doubles (pyarrow formats them directly); the others become text, formatted
+    by the same cast that pyarrow's CSV writer applies, so every other number is unchanged."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    array = float64_array(np.ascontiguousarray(values, dtype=np.float64))
+    with np.errstate(invalid="ignore"):
+        if not np.any(np.trunc(values) == values):  # nan and ±inf compare false or are skipped below
+            return array
+    # (No pyarrow scalar here, such as a ".0" argument: making one imports pandas.)
+    return pc.replace_substring_regex(pc.cast(array, pa.string()), pattern=r"^(-?[0-9]+)$", replacement=r"\1.0")
+
+
+def header_line(columns) -> bytes:
+    """The CSV header, names unquoted (as pyarrow's ``quoting_header="none"`` writes it, without
+    pyarrow: its ``write_csv`` of an empty table imports pandas). A name holding a comma, a quote
+    or a line break cannot be written unquoted: that is bad input naming the column."""
+    for name in columns:
+        if any(c in name for c in ',"\r\n'):
+            raise InputError(None, f"output column '{name}'", "a name with a comma, a quote or a line break "
+                             "cannot be a CSV header")
+    return (",".join(columns) + "\n").encode()

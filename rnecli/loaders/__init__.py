@@ -46,7 +46,8 @@ def _is_log(path: Path) -> bool:
     return path.is_dir() or path.name == "metadata.yaml" or path.suffix.lower() in (".mcap", ".db3", ".bag")
 
 
-def load_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads=()) -> RobotModel:
+def load_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads=(),
+               cache: bool | None = None) -> RobotModel:
     """Load a robot file by its extension: ``.urdf`` (or ``.xml``), a DH ``.toml``, a ``.xacro``
     (with ``xacro_args``: NAME → VALUE), or a bag / MCAP log's ``/robot_description``.
 
@@ -55,7 +56,23 @@ def load_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads
     ``payloads``: more payloads, added after the file's, each a ``[[payload]]`` table as a dict
     (``link``, ``mass`` kg, optional ``offset`` m and ``inertia``; see the params module), e.g. from
     ``--payload LINK MASS [CX CY CZ]``.
+    ``cache``: reuse the model built by an earlier run on the same files (:mod:`rnecli.loaders.cache`);
+    ``None`` = on unless ``RNECLI_NO_CACHE=1``. The model is the same bit for bit either way. Only a
+    robot that is one file (URDF, DH TOML) is cached: a .xacro's includes and a bag's description are
+    not keyed by their own bytes, so they are built each time.
     """
+    def build():
+        return build_robot(path, params, xacro_args=xacro_args, package_paths=package_paths, payloads=payloads)
+
+    if xacro_args or Path(str(path)).suffix.lower() not in (".urdf", ".xml", ".toml"):
+        return build()
+    from .cache import cached_model
+
+    return cached_model(build, (path, params), {"payloads": [dict(p) for p in payloads]}, use_cache=cache)
+
+
+def build_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads=()) -> RobotModel:
+    """:func:`load_robot` without the cache: read, check and build the model from the files."""
     description = read_description(path, xacro_args=xacro_args, package_paths=package_paths)
     if params is not None:
         from .params import apply_params
