@@ -97,7 +97,7 @@ def test_a_hit_does_not_build(cache_home, monkeypatch):
     robot = SAMPLE_DATA / "arm7.urdf"
     expected = loaders.load_robot(robot)
 
-    def fail(*args):
+    def fail(*args, **kwargs):
         raise AssertionError("built again")
 
     monkeypatch.setattr(loaders, "build_robot", fail)
@@ -174,9 +174,9 @@ def test_loader_warnings_are_replayed_on_a_hit(cache_home, monkeypatch):
     robot = SAMPLE_DATA / "planar_2link.urdf"
     original = loaders.build_robot
 
-    def noisy(path, params=None):
+    def noisy(path, params=None, **options):
         warnings.warn("the loader noticed something", UserWarning, stacklevel=2)
-        return original(path, params)
+        return original(path, params, **options)
 
     monkeypatch.setattr(loaders, "build_robot", noisy)
     for _ in range(2):  # the miss, then the hit: the same warning each time

@@ -68,7 +68,8 @@ def load_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads
         return build()
     from .cache import cached_model
 
-    return cached_model(build, (path, params), {"payloads": [dict(p) for p in payloads]}, use_cache=cache)
+    return cached_model(build, (path, params), {"payloads": [dict(p) for p in payloads]} if payloads else None,
+                        use_cache=cache)
 
 
 def build_robot(path, params=None, *, xacro_args=None, package_paths=(), payloads=()) -> RobotModel:
