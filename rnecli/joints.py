@@ -26,7 +26,8 @@ import numpy as np
 
 from .tracer import Scalar, Vec, sincos
 
-#: URDF joint types rnecli recognises but does not model yet (a fixed-base tree has none of them).
+#: URDF joint types rnecli recognises but does not model yet. (``floating`` is modelled only where it
+#: frees the robot's base from a world link: :class:`FreeFlyer`, handled by :func:`rnecli.model.build_model`.)
 UNSUPPORTED_TYPES = ("floating", "planar")
 
 
@@ -208,8 +209,76 @@ class Prismatic(JointKind):
         return (f[2],)  # (3.26): τ = f_iᵀ z
 
 
-#: Every joint kind, by name. A new kind is one entry here (and its tests: see docs/method.md).
+def quaternion_matrix(x, y, z, w):
+    """The rotation matrix of the unit quaternion (x, y, z, w) (ROS order): rows of scalars, traced or
+    numeric (each entry is evaluated only where it is used; an unused entry is dead code in a kernel)."""
+    return ((1.0 - (y * y + z * z) * 2.0, (x * y - z * w) * 2.0, (x * z + y * w) * 2.0),
+            ((x * y + z * w) * 2.0, 1.0 - (x * x + z * z) * 2.0, (y * z - x * w) * 2.0),
+            ((x * z - y * w) * 2.0, (y * z + x * w) * 2.0, 1.0 - (x * x + y * y) * 2.0))
+
+
+class FreeFlyer(JointKind):
+    """A free-floating base: six degrees of freedom between the world (gravity's frame) and the base
+    body, Pinocchio's ``JointModelFreeFlyer`` convention (docs/method.md, "A floating base").
+
+    Coordinates: q = (position x, y, z in the world, m; orientation quaternion x, y, z, w, the base
+    axes in the world) — nq = 7; q̇ = (linear velocity of the base origin, angular velocity), both in
+    base coordinates — nv = 6; q̈ = (the *classical* acceleration of the base origin, d²p/dt² expressed
+    in base coordinates; the angular acceleration, base coordinates). (Pinocchio's own q̈ takes the
+    linear part as d/dt of the base-frame velocity, which is the classical one minus ω × v.)
+    Its generalised force is the wrench the world exerts on the base: (force, moment about the base
+    origin), base coordinates — linear rows first, as Pinocchio orders them. It hangs from the world
+    only (its parent is never a moving body), so its traced forward step needs no parent motion.
+    """
+
+    name = "free_flyer"
+    urdf_types = ()  # a URDF "floating" joint is not a tree joint here: build_model makes its child the base
+    linear = False
+    nq = 7
+    nv = 6
+
+    def placement(self, rotation, translation, axis, q):
+        q = np.asarray(q, float).reshape(-1, 7)
+        x, y, z, w = (q[:, k] for k in range(3, 7))
+        matrix = np.array(quaternion_matrix(x, y, z, w)).transpose(2, 0, 1)
+        return rotation @ matrix, translation + q[:, :3] @ np.asarray(rotation).T
+
+    def motion_subspace(self, axis):
+        return np.vstack([np.hstack([np.zeros((3, 3)), np.eye(3)]), np.hstack([np.eye(3), np.zeros((3, 3))])])
+
+    def velocity(self, axis, qd):
+        return qd[:, 3:6], qd[:, 0:3]
+
+    def aligned_frame(self, axis):
+        return np.eye(3)  # the base frame itself: its coordinates are the ones the inputs are given in
+
+    def forward(self, W, D, acc, q, qd, qdd):
+        # The world does not move: W = D = 0 (only the world's fictitious acceleration −g, ``acc``).
+        assert all(c.is_zero for c in (*W, *D)), "a free flyer hangs from the world"
+        R = quaternion_matrix(q[3], q[4], q[5], q[6])  # base axes in world coordinates
+        w = Vec(qd[3], qd[4], qd[5])  # (3.13): ω of the base, base coordinates (the world's is 0)
+        dw = Vec(qdd[3], qdd[4], qdd[5])  # (3.14)
+        # (3.18): v̇ = Rᵀ(−g) + p̈ in base coordinates; rows of Rᵀ are columns of R, zero parts of −g skipped
+        dv = Vec(*(sum((R[r][k] * acc[r] for r in range(3) if not acc[r].is_zero), qdd[k]) for k in range(3)))
+        return w, dw, dv, None
+
+    def backward(self, motion, f, n):
+        raise AssertionError("a free flyer has no parent body to pass its wrench to")
+
+    def generalised_force(self, f, n):
+        return (f[0], f[1], f[2], n[0], n[1], n[2])  # Sᵀ (n, f) with S = [[0, 1], [1, 0]]: force first
+
+
+#: Every kind of tree joint, by name. A new kind is one entry here (and its tests: see docs/method.md).
 KINDS: dict[str, JointKind] = {kind.name: kind for kind in (Revolute(), Prismatic())}
+
+#: Kinds of the joint between the world and the robot's base (a floating base,
+#: :attr:`rnecli.model.RobotModel.floating`). Kept apart from :data:`KINDS`, whose entries are tree
+#: joints of one coordinate that the registry-wide tests build random trees of.
+BASE_KINDS: dict[str, JointKind] = {kind.name: kind for kind in (FreeFlyer(),)}
+
+#: The free-flyer kind, which a floating base's body has.
+FREE_FLYER = BASE_KINDS["free_flyer"]
 
 _BY_TYPE = {urdf_type: kind for kind in KINDS.values() for urdf_type in kind.urdf_types}
 
@@ -218,8 +287,8 @@ MOVING_TYPES = tuple(_BY_TYPE)
 
 
 def by_name(name: str) -> JointKind:
-    """The registered kind called ``name``."""
-    return KINDS[name]
+    """The registered kind called ``name`` (a tree joint's or a base's)."""
+    return KINDS[name] if name in KINDS else BASE_KINDS[name]
 
 
 def of_type(urdf_type: str) -> JointKind:

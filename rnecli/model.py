@@ -75,14 +75,25 @@ class RobotModel:
     mimic_multiplier: np.ndarray  # (n,)
     mimic_offset: np.ndarray  # (n,) rad or m
     frames: Mapping[str, Frame]  # every link of the description, by name
-    base_mass: float = 0.0  # kg, links fixed to the base (they never move)
+    base_mass: float = 0.0  # kg, links fixed to the base (they never move unless ``floating``)
     warnings: tuple[str, ...] = ()
     source: str | None = None  # the file this came from, for messages
     acceleration_limit: np.ndarray | None = None  # (n,) rad/s² or m/s² (inf if none)
     forward_order: tuple[int, ...] = field(default=())
+    #: True: the base (``base_link`` and the links fixed to it) is a free body whose motion is given,
+    #: joined to the world by a :data:`rnecli.joints.FREE_FLYER` joint (docs/method.md, "A floating base")
+    floating: bool = False
+    base_com: np.ndarray | None = None  # (3,) m, CoM of the links fixed to the base, base frame
+    base_inertia: np.ndarray | None = None  # (3, 3) kg·m² about ``base_com``, base frame
 
     def __post_init__(self):
         n = len(self.joint_names)
+        for name, shape in (("base_com", (3,)), ("base_inertia", (3, 3))):
+            value = np.zeros(shape) if getattr(self, name) is None else np.array(getattr(self, name), float)
+            if value.shape != shape:
+                raise ValueError(f"RobotModel.{name}: expected shape {shape}, got {value.shape}")
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
         if not self.forward_order:
             object.__setattr__(self, "forward_order", _topological_order(np.asarray(self.parent)))
         if self.acceleration_limit is None:
@@ -153,6 +164,10 @@ class RobotModel:
         except KeyError:
             raise InputError(self.source, f"link '{link}'", "no such link in the model "
                              f"(links: {', '.join(self.frames)})") from None
+
+    def with_floating_base(self) -> "RobotModel":
+        """The same robot with its base link free (6 DOF, motion given by the trajectory)."""
+        return self if self.floating else dataclasses.replace(self, floating=True)
 
     def replace(self, **changes) -> "RobotModel":
         """A copy with some fields changed (the model itself is immutable)."""
@@ -272,13 +287,15 @@ def build_model(description: RobotDescription) -> RobotModel:
     Raises :class:`InputError` on a description that is not a single fixed-base tree.
     """
     source = description.source
+    description, floating = _free_base(description)
     child_joint, base = _check_tree(description)
     moving = [j for j in description.joints if j.kind in MOVING_KINDS]
     index_of = {j.name: i for i, j in enumerate(moving)}
     warnings: list[str] = []
     frames = _link_frames(description, child_joint, base, index_of)
     parent, joint_rotation, joint_translation, axis = _joint_placements(moving, frames, warnings)
-    mass, com, inertia, base_mass = _merged_inertias(description.links, moving, frames, warnings)
+    mass, com, inertia, base_mass, base_com, base_inertia = _merged_inertias(description.links, moving, frames,
+                                                                             warnings)
     mimic_master, mimic_multiplier, mimic_offset = _mimic_map(moving, index_of, source)
     _limit_warnings(moving, warnings)
     lower, upper = _position_limits(moving)
@@ -294,7 +311,33 @@ def build_model(description: RobotDescription) -> RobotModel:
         acceleration_limit=_column(moving, "acceleration"),
         mimic_master=mimic_master, mimic_multiplier=mimic_multiplier, mimic_offset=mimic_offset,
         frames=frames, base_mass=base_mass, warnings=tuple(warnings),
+        floating=floating, base_com=base_com, base_inertia=base_inertia,
     )
+
+
+def _free_base(description: RobotDescription) -> tuple[RobotDescription, bool]:
+    """A URDF ``floating`` joint from the root (world) link frees its child: the description without
+    the world link and that joint, and True. Elsewhere a floating joint is an error (a tree joint of
+    six coordinates inside the robot is not modelled)."""
+    floating = [j for j in description.joints if j.kind == "floating"]
+    if not floating:
+        return description, False
+    source = description.source
+    children = {j.child for j in description.joints}
+    roots = [link.name for link in description.links if link.name not in children]
+    joint = floating[0]
+    if len(floating) > 1 or len(roots) != 1 or joint.parent != roots[0]:
+        raise UnsupportedModelError(source, f"joint '{joint.name}'",
+                                    "a floating joint is supported only from the root (world) link to "
+                                    "the robot's base, once (make the others fixed or remove them)")
+    others = [j.name for j in description.joints if j.parent == roots[0] and j is not joint]
+    if others:
+        raise UnsupportedModelError(source, f"link '{roots[0]}'",
+                                    f"the world link of floating joint '{joint.name}' also carries joint(s) "
+                                    f"{', '.join(repr(o) for o in others)}: only the robot may hang from it")
+    links = [link for link in description.links if link.name != roots[0]]
+    kept = [j for j in description.joints if j is not joint]
+    return dataclasses.replace(description, links=links, joints=kept), True
 
 
 def _column(moving: list[JointSpec], name: str) -> np.ndarray:
@@ -319,8 +362,8 @@ def _check_tree(description: RobotDescription) -> tuple[dict[str, JointSpec], st
         names.add(joint.name)
         if joint.kind in UNSUPPORTED_KINDS:
             raise UnsupportedModelError(source, f"joint '{joint.name}'",
-                                        f"{joint.kind} joints are not supported yet (rnecli models a "
-                                        "fixed-base robot; make the joint fixed or remove it)")
+                                        f"{joint.kind} joints are not supported yet (make the joint fixed "
+                                        "or remove it; a floating joint is supported from the root link only)")
         if joint.kind not in MOVING_KINDS + ("fixed",):
             raise InputError(source, f"joint '{joint.name}'", f"unknown joint type '{joint.kind}' "
                              f"(expected {', '.join(MOVING_KINDS)} or fixed)")
@@ -397,6 +440,7 @@ def _merged_inertias(links: list[LinkSpec], moving: list[JointSpec], frames: dic
     checked (:func:`inertia_warnings`) and a body without positive mass is warned about."""
     n = len(moving)
     parts: list[list] = [[] for _ in range(n)]
+    base_parts: list = []
     base_mass = 0.0
     for link in links:
         frame = frames[link.name]
@@ -407,6 +451,7 @@ def _merged_inertias(links: list[LinkSpec], moving: list[JointSpec], frames: dic
             warnings.extend(inertia_warnings(link.name, link.mass, inertia))
         if frame.body < 0:
             base_mass += link.mass
+            base_parts.append(_spatial_inertia_in(frame.rotation, frame.translation, link.mass, link.com, inertia))
             continue
         parts[frame.body].append(_spatial_inertia_in(frame.rotation, frame.translation,
                                                      link.mass, link.com, inertia))
@@ -420,7 +465,9 @@ def _merged_inertias(links: list[LinkSpec], moving: list[JointSpec], frames: dic
             also = f", with fixed link(s) {', '.join(repr(m) for m in merged)} merged in" if merged else ""
             warnings.append(f"joint '{moving[i].name}': the body it moves (link '{moving[i].child}'{also}) "
                             "has no positive mass")
-    return mass, com, inertia, base_mass
+    # The base's inertial data matters only when it floats (a fixed base carries its own weight).
+    _, base_com, base_inertia = combine_inertias(base_parts) if base_parts else (0.0, np.zeros(3), np.zeros((3, 3)))
+    return mass, com, inertia, base_mass, base_com, base_inertia
 
 
 def _mimic_map(moving: list[JointSpec], index_of: dict[str, int], source: str | None):

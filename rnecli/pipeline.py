@@ -14,11 +14,11 @@ from typing import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from . import defaults
-from .dynamics import ExternalWrench, InverseDynamicsResult, inverse_dynamics
+from .dynamics import BaseMotion, ExternalWrench, InverseDynamicsResult, inverse_dynamics
 from .errors import InputError
 from .model import RobotModel
 from .trajectory import (Trajectory, complete_derivatives, concatenate, match_joints,
-                         minimum_samples)
+                         minimum_samples, needs_derivatives)
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ def with_derivatives(chunks: Iterable[Trajectory], method: str = defaults.DERIVE
     first = next(iterator, None)
     if first is None:
         return
-    if first.velocity is not None and first.acceleration is not None:
+    if not needs_derivatives(first):
         yield first
         yield from iterator
         return
@@ -126,11 +126,40 @@ def torque_chunks(model: RobotModel, chunks: Iterable[Trajectory], options: Torq
             matched = match_joints(chunk, names, default_position=options.default_position)
             yield to_model_units(model, matched, options.degrees)
 
+    checked = False
     for chunk in with_derivatives(prepared(), options.derive, window=options.window, order=options.order):
+        if not checked:  # what the input carries is the same in every chunk: check the first
+            check_floating_input(model, chunk)
+            checked = True
+        loads = list(options.external_wrenches)
+        # Loads that vary in time (wrench/<link>/… columns) add to the constant ones, sample by sample.
+        loads += [ExternalWrench(link, values[:, :3], values[:, 3:]) for link, values in chunk.loads.items()]
         result = inverse_dynamics(model, chunk.position, chunk.velocity, chunk.acceleration,
-                                  gravity=options.gravity, external_wrenches=options.external_wrenches,
-                                  friction=options.friction, wrenches=options.wrenches, threads=options.threads)
+                                  gravity=options.gravity, external_wrenches=loads,
+                                  friction=options.friction, wrenches=options.wrenches, threads=options.threads,
+                                  base=base_motion(chunk) if model.floating else None)
         yield TorqueChunk(chunk, result)
+
+
+def check_floating_input(model: RobotModel, chunk: Trajectory) -> None:
+    """A floating base needs its pose in the input; a load column must name a link of the model."""
+    if model.floating and (chunk.base_orientation is None or chunk.base_position is None):
+        raise InputError(chunk.source, "base", "the robot has a floating base: expected its pose, columns "
+                         "base/position/x|y|z and base/orientation/x|y|z|w (or an MCAP base topic)")
+    for link in chunk.loads:
+        if link not in model.frames:
+            raise InputError(chunk.source, f"column 'wrench/{link}/force/x'", "names no link or fixed frame of the "
+                             f"model (links: {', '.join(model.frames)})")
+
+
+def base_motion(chunk: Trajectory) -> BaseMotion:
+    """The floating base's motion of a chunk whose derivatives are complete."""
+    assert chunk.base_orientation is not None and chunk.base_angular_velocity is not None
+    assert chunk.base_linear_acceleration is not None and chunk.base_angular_acceleration is not None
+    return BaseMotion(orientation=chunk.base_orientation, angular_velocity=chunk.base_angular_velocity,
+                      linear_acceleration=chunk.base_linear_acceleration,
+                      angular_acceleration=chunk.base_angular_acceleration, position=chunk.base_position,
+                      linear_velocity=chunk.base_linear_velocity)
 
 
 def compute_torques(model: RobotModel, trajectory: Trajectory, options: TorqueOptions = TorqueOptions()
@@ -147,4 +176,6 @@ def _concat_results(results: Sequence[InverseDynamicsResult]) -> InverseDynamics
         return results[0]
     force = None if results[0].joint_force is None else np.concatenate([r.joint_force for r in results])
     moment = None if results[0].joint_moment is None else np.concatenate([r.joint_moment for r in results])
-    return InverseDynamicsResult(np.concatenate([r.tau for r in results]), force, moment)
+    base_force = None if results[0].base_force is None else np.concatenate([r.base_force for r in results])
+    base_moment = None if results[0].base_moment is None else np.concatenate([r.base_moment for r in results])
+    return InverseDynamicsResult(np.concatenate([r.tau for r in results]), force, moment, base_force, base_moment)

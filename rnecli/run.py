@@ -24,6 +24,7 @@ from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
 from .provenance import RunInfo, retime_record, run_info, write_metadata_sidecar
 from .retime import RetimeOptions, RetimeResult, retime
+from .rotations import UNIT_WARNING
 from .streaming import Peak
 from .trajectory import concatenate, match_joints
 
@@ -63,6 +64,15 @@ class ExtraSeries:
     when: Callable | None = None
 
 
+@dataclass(frozen=True)
+class ExtraColumns:
+    """Single output columns computed from each result chunk (a floating base's only, today: CSV
+    ``scalars``), e.g. the centre of mass: ``compute(model, chunk, options) -> {column: (T,)}``."""
+
+    columns: tuple
+    compute: Callable
+
+
 def derivative_label(chunk: TorqueChunk, given_velocity: bool, given_acceleration: bool, options: TorqueOptions) -> str:
     savgol = f" (window {options.window}, order {options.order})" if options.derive == "savgol" else ""
     method = options.derive + savgol
@@ -87,13 +97,28 @@ def result_mapping(chunk: TorqueChunk) -> dict:
         out["time_ns"] = t.time_ns
     if t.effort is not None:
         out["measured_effort"] = t.effort
+    result = chunk.result
+    if result.base_force is not None and result.base_moment is not None:  # a floating base's wrench
+        out["base_force"], out["base_moment"] = result.base_force, result.base_moment
+        out.update(base_wrench_columns(result.base_force, result.base_moment))
     return out
+
+
+#: The output columns of a floating base's generalised force (N; N·m about the base origin; base frame).
+BASE_WRENCH_COLUMNS = tuple(f"base/{kind}/{axis}" for kind in ("force", "moment") for axis in "xyz")
+
+
+def base_wrench_columns(force, moment) -> dict:
+    """``base/force/x`` … ``base/moment/z`` (T,) columns of a base wrench."""
+    values = np.concatenate([force, moment], axis=1)
+    return {name: values[:, k] for k, name in enumerate(BASE_WRENCH_COLUMNS)}
 
 
 def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions = TorqueOptions(), *,
                 params=None, model: RobotModel | None = None, chunks: Iterable | None = None,
                 extra_series: Sequence[ExtraSeries] = (), observers: Sequence[ChunkObserver] = (),
-                writer_options: dict | None = None, read_options: dict | None = None) -> RunSummary:
+                writer_options: dict | None = None, read_options: dict | None = None,
+                extra_columns: Sequence["ExtraColumns"] = ()) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
@@ -125,6 +150,7 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         yield from chunks
 
     peak = Peak(model.dof, value=0.0, time=0.0)  # |τ| ≥ 0: an all-zero joint peaks at 0 "at" t = 0
+    deviation = 0.0  # the largest |‖q‖ − 1| of a base orientation that the reader normalised
     samples = 0
     t0 = t_end = None
     info = None
@@ -135,18 +161,23 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
                 info = run_info(robot_path, Path(str(trajectory_path)).name, options,
                                 derivative_label(chunk, given_velocity, given_acceleration, options), params=params)
+                floating = {"scalars": BASE_WRENCH_COLUMNS + tuple(c for e in extra_columns for c in e.columns),
+                            "base_frame": model.base_link} if model.floating else {}
                 opened = open_result_writer(output_path, model.independent_names,
                                             quantities=("position", "velocity", "acceleration", "effort"),
                                             extra=tuple(e.name for e in extra_series),
                                             wrenches=options.wrenches, metadata=info.as_dict(),
                                             frames={model.joint_names[i]: model.link_names[i]
                                                     for i in model.independent},
-                                            **(writer_options or {}))
+                                            **floating, **(writer_options or {}))
                 opened.__enter__()
                 writer = opened  # only a writer that opened is closed (and its temporary removed) on error
             mapping = result_mapping(chunk)
             for extra in extra_series:
                 mapping[extra.name] = extra.compute(model, chunk, options)
+            for columns in extra_columns:
+                mapping.update(columns.compute(model, chunk, options))
+            deviation = max(deviation, chunk.trajectory.metadata.get("quaternion_deviation", 0.0))
             writer.write(mapping)
             peak.update(np.abs(chunk.result.tau), chunk.trajectory.time)
             samples += chunk.trajectory.n_samples
@@ -171,6 +202,9 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     summary.warnings.extend(f"--default-position {name}: the trajectory has joint '{name}' too; it was held at "
                             f"{options.default_position[name]:g} as asked, the file's values were not used"
                             for name in shadowed)
+    if deviation > UNIT_WARNING:
+        summary.warnings.append(f"{trajectory_path}: base/orientation: quaternions off unit norm by up to "
+                                f"{deviation:.3g} were normalised")
     for observer in observers:
         observer.finish(summary)
     return summary

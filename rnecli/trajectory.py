@@ -40,6 +40,17 @@ class Trajectory:
     time_ns: np.ndarray | None = None
     source: str | None = None
     metadata: dict = field(default_factory=dict)
+    #: a floating base's motion (see BASE_FIELDS), or None: position (T, 3) m and orientation (T, 4)
+    #: x, y, z, w in the world; velocities and accelerations in base coordinates (docs/method.md)
+    base_position: np.ndarray | None = None
+    base_orientation: np.ndarray | None = None
+    base_linear_velocity: np.ndarray | None = None
+    base_angular_velocity: np.ndarray | None = None
+    base_linear_acceleration: np.ndarray | None = None
+    base_angular_acceleration: np.ndarray | None = None
+    #: loads that vary in time, by link or fixed frame: (T, 6) force (N) then moment (N·m, about the
+    #: link origin), link frame, what the link exerts on its environment (as ``--wrench``)
+    loads: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_samples(self) -> int:
@@ -54,7 +65,14 @@ class Trajectory:
             return None if a is None else a[start:stop]
         return self.replace(time=self.time[start:stop], position=self.position[start:stop],
                             velocity=cut(self.velocity), acceleration=cut(self.acceleration),
-                            effort=cut(self.effort), time_ns=cut(self.time_ns))
+                            effort=cut(self.effort), time_ns=cut(self.time_ns),
+                            **{name: cut(getattr(self, name)) for name in BASE_FIELDS},
+                            loads={link: values[start:stop] for link, values in self.loads.items()})
+
+
+#: The Trajectory fields of a floating base's motion, carried by slice/concatenate.
+BASE_FIELDS = ("base_position", "base_orientation", "base_linear_velocity", "base_angular_velocity",
+               "base_linear_acceleration", "base_angular_acceleration")
 
 
 def concatenate(chunks: Sequence[Trajectory]) -> Trajectory:
@@ -67,7 +85,9 @@ def concatenate(chunks: Sequence[Trajectory]) -> Trajectory:
         parts = [getattr(c, name) for c in chunks]
         return None if any(p is None for p in parts) else np.concatenate(parts)
     return first.replace(time=cat("time"), position=cat("position"), velocity=cat("velocity"),
-                         acceleration=cat("acceleration"), effort=cat("effort"), time_ns=cat("time_ns"))
+                         acceleration=cat("acceleration"), effort=cat("effort"), time_ns=cat("time_ns"),
+                         **{name: cat(name) for name in BASE_FIELDS},
+                         loads={link: np.concatenate([c.loads[link] for c in chunks]) for link in first.loads})
 
 
 def check_time(time: np.ndarray, source: str | None, *, first_row: int = 1, column: str = "time") -> None:
@@ -272,10 +292,58 @@ def minimum_samples(method: str, window: int = defaults.SAVGOL_WINDOW) -> int:
     return window if method == "savgol" else (4 if method == "spline" else 3)
 
 
+def needs_derivatives(trajectory: Trajectory) -> bool:
+    """True if some velocity or acceleration, of the joints or of a floating base, is to be derived."""
+    if trajectory.velocity is None or trajectory.acceleration is None:
+        return True
+    return trajectory.base_orientation is not None and any(
+        getattr(trajectory, name) is None for name in BASE_FIELDS[2:])
+
+
+def complete_base_derivatives(trajectory: Trajectory, method: str = defaults.DERIVE, *,
+                              window: int = defaults.SAVGOL_WINDOW, order: int = defaults.SAVGOL_ORDER) -> Trajectory:
+    """Fill in a floating base's missing velocities/accelerations, as for joints: a rate from the
+    given series below it (position → velocity → acceleration).
+
+    Angular: ω and ω̇ from the quaternion series made hemisphere-continuous, its components
+    differentiated by ``method``, then (3.63); given ω without ω̇: ω̇ = dω/dt. Linear, base coordinates
+    (3.64): v = Rᵀ ṗ and a = Rᵀ p̈ from the world position; given v without a: a = v̇ + ω × v
+    (d/dt of ṗ = R v is R (v̇ + ω × v))."""
+    from . import rotations
+
+    t = trajectory
+    if t.base_orientation is None or not any(getattr(t, name) is None for name in BASE_FIELDS[2:]):
+        return t
+    time = t.time
+    changes: dict = {}
+    w, dw = t.base_angular_velocity, t.base_angular_acceleration
+    if w is None:
+        q = rotations.hemisphere_continuous(t.base_orientation)
+        q_dot, q_ddot = derive(time, q, method, window=window, order=order)
+        w_derived, dw_derived = rotations.body_rates(q, q_dot, q_ddot)
+        w = changes["base_angular_velocity"] = w_derived
+        if dw is None:
+            dw = changes["base_angular_acceleration"] = dw_derived
+    elif dw is None:
+        dw = changes["base_angular_acceleration"] = derive(time, w, method, window=window, order=order)[0]
+    v, a = t.base_linear_velocity, t.base_linear_acceleration
+    if v is None:
+        assert t.base_position is not None, "a base pose has a position"
+        p_dot, p_ddot = derive(time, t.base_position, method, window=window, order=order)
+        v = changes["base_linear_velocity"] = rotations.rotate_back(t.base_orientation, p_dot)
+        if a is None:
+            changes["base_linear_acceleration"] = rotations.rotate_back(t.base_orientation, p_ddot)
+    elif a is None:
+        v_dot = derive(time, v, method, window=window, order=order)[0]
+        changes["base_linear_acceleration"] = v_dot + np.cross(w, v)
+    return t.replace(**changes)
+
+
 def complete_derivatives(trajectory: Trajectory, method: str = defaults.DERIVE, *,
                          window: int = defaults.SAVGOL_WINDOW, order: int = defaults.SAVGOL_ORDER) -> Trajectory:
-    """Fill in missing velocities/accelerations: q̇ from q, q̈ from q̇ when it was given, else from q."""
-    if trajectory.velocity is not None and trajectory.acceleration is not None:
+    """Fill in missing velocities/accelerations: q̇ from q, q̈ from q̇ when it was given, else from q
+    (a floating base's too: :func:`complete_base_derivatives`)."""
+    if not needs_derivatives(trajectory):
         return trajectory
     needed = minimum_samples(method, window)
     if trajectory.n_samples < needed:
@@ -283,7 +351,10 @@ def complete_derivatives(trajectory: Trajectory, method: str = defaults.DERIVE, 
         raise InputError(trajectory.source, None,
                          f"{trajectory.n_samples} samples: deriving {missing} with --derive {method} needs at "
                          f"least {needed}")
+    trajectory = complete_base_derivatives(trajectory, method, window=window, order=order)
     velocity, acceleration = trajectory.velocity, trajectory.acceleration
+    if velocity is not None and acceleration is not None:
+        return trajectory
     if velocity is None:
         velocity, derived_acceleration = derive(trajectory.time, trajectory.position, method,
                                                 window=window, order=order)

@@ -164,7 +164,7 @@ def urdf_with_joint(joint_xml, extra_links=""):
 {extra_links}{joint_xml}</robot>"""
 
 
-@pytest.mark.parametrize("kind", ["floating", "planar"])
+@pytest.mark.parametrize("kind", ["planar"])  # floating from the root frees the base: test_floating_base.py
 def test_floating_and_planar_joints_not_supported_yet(tmp_path, kind):
     path = write(tmp_path, "f.urdf", urdf_with_joint(
         f'<joint name="free" type="{kind}"><parent link="base"/><child link="b"/></joint>'))

@@ -16,12 +16,12 @@ The one public face of the package; its parts import downward only:
 
 from __future__ import annotations
 
-from .inverse import (DEFAULT_GRAVITY, ExternalWrench, InverseDynamicsResult, body_loads, friction_torque,
+from .inverse import (DEFAULT_GRAVITY, BaseMotion, ExternalWrench, InverseDynamicsResult, body_loads, friction_torque,
                       inverse_dynamics, joint_friction, rnea, start_workers)
 from .kinematics import body_poses, energies, joint_transforms
 from .mimic import expand_mimic, reduce_mimic
 from .recursion import kernel_source
 
 __all__ = ["DEFAULT_GRAVITY", "ExternalWrench", "InverseDynamicsResult", "body_loads", "body_poses", "energies",
-           "expand_mimic", "friction_torque", "inverse_dynamics", "joint_friction", "joint_transforms",
+           "BaseMotion", "expand_mimic", "friction_torque", "inverse_dynamics", "joint_friction", "joint_transforms",
            "kernel_source", "reduce_mimic", "rnea", "start_workers"]

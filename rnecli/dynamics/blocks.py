@@ -42,9 +42,9 @@ def run_blocks(kernel: Kernel, inputs, outputs, start: int, stop: int, block: in
             bf, bm = body_force[first:last], body_moment[first:last]
         tau_rows = np.empty((n, size))
         f_rows = m_rows = None
-        if force is not None:
-            f_rows = np.empty((n, 3, size))
-            m_rows = np.empty((n, 3, size))
+        if force is not None:  # one per joint: a floating base's six wrench rows are in tau only
+            f_rows = np.empty((force.shape[1], 3, size))
+            m_rows = np.empty((force.shape[1], 3, size))
         function(*rows, g_rows, bf, bm, tau_rows, f_rows, m_rows, ws)
         tau[first:last] = tau_rows.T
         if force is not None and f_rows is not None and m_rows is not None:

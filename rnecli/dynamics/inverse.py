@@ -45,19 +45,58 @@ class ExternalWrench:
 
 
 @dataclass(frozen=True)
+class BaseMotion:
+    """The motion of a floating base (:attr:`RobotModel.floating`), T samples.
+
+    ``orientation`` (T, 4): unit quaternion x, y, z, w, the base axes in the world (gravity's frame);
+    ``angular_velocity`` (T, 3) rad/s and ``angular_acceleration`` (T, 3) rad/s², base coordinates;
+    ``linear_acceleration`` (T, 3) m/s²: d²/dt² of the base origin's world position, expressed in base
+    coordinates (the classical acceleration; it does not depend on the base's linear velocity).
+    ``position`` (T, 3) m, world, and ``linear_velocity`` (T, 3) m/s, base coordinates, do not enter
+    the dynamics (zero if not given); they are carried for outputs and momenta.
+    """
+
+    orientation: np.ndarray
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+    angular_acceleration: np.ndarray
+    position: np.ndarray | None = None
+    linear_velocity: np.ndarray | None = None
+
+    def coordinates(self, T: int):
+        """The free-flyer coordinates (q (T, 7), q̇ (T, 6), q̈ (T, 6)) of :data:`rnecli.joints.FREE_FLYER`."""
+        def series(name, value, width):
+            array = np.zeros((T, width)) if value is None else np.asarray(value, float)
+            if array.shape != (T, width):
+                raise InputError(None, f"base {name}", f"expected an array of shape ({T}, {width}), got {array.shape}")
+            return array
+        q = np.hstack([series("position", self.position, 3), series("orientation", self.orientation, 4)])
+        qd = np.hstack([series("linear velocity", self.linear_velocity, 3),
+                        series("angular velocity", self.angular_velocity, 3)])
+        qdd = np.hstack([series("linear acceleration", self.linear_acceleration, 3),
+                         series("angular acceleration", self.angular_acceleration, 3)])
+        return q, qd, qdd
+
+
+@dataclass(frozen=True)
 class InverseDynamicsResult:
     """``tau`` (T, dof): generalised force of each independent joint, N·m (revolute) or N
     (prismatic). With ``wrenches=True``, ``joint_force``/``joint_moment`` (T, dof, 3): the force (N)
     and moment (N·m, about the joint origin) that the parent exerts on the joint's child body
-    (the text's f_i, n_i), in the child link's frame."""
+    (the text's f_i, n_i), in the child link's frame. With a floating base, ``base_force`` and
+    ``base_moment`` (T, 3): the free flyer's generalised force, the wrench the world must apply to
+    the base (N; N·m about the base origin), base coordinates."""
 
     tau: np.ndarray
     joint_force: np.ndarray | None = None
     joint_moment: np.ndarray | None = None
+    base_force: np.ndarray | None = None
+    base_moment: np.ndarray | None = None
 
 
 def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVITY,
-         body_force=None, body_moment=None, wrenches: bool = True, threads: int = 1, block: int = BLOCK):
+         body_force=None, body_moment=None, wrenches: bool = True, threads: int = 1, block: int = BLOCK,
+         base: BaseMotion | None = None):
     """Recursive Newton–Euler on all moving joints (mimic joints as if independent), no friction.
 
     ``q_full``, ``qd_full``, ``qdd_full``: (T, n) rad, rad/s, rad/s² (m, m/s, m/s² if prismatic).
@@ -71,6 +110,12 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
     worker processes (started on first use, kept for later calls; inputs and outputs pass through
     shared memory) — see :mod:`rnecli.dynamics.pool`. The result is bit-identical for any ``threads``
     and ``block``, and for any split of the samples into calls.
+
+    A floating base (``model.floating``) needs ``base``, its motion; ``gravity`` is then in the world
+    frame, the body loads have n + 1 rows (the last: the base body's), and ``tau`` is (T, n + 6): its
+    last six columns are the base's generalised force (force, moment about the base origin; base
+    coordinates). Such a call runs in this process whatever ``threads`` (the worker pool's shared
+    slots hold one column per joint).
     """
     q_full = np.asarray(q_full, float)
     qd_full = np.asarray(qd_full, float)
@@ -78,12 +123,22 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
     T, n = q_full.shape
     plan = plan_for(model)
     g = np.asarray(gravity, float)
-    tau = np.empty((T, n))
+    width = n
+    if model.floating:
+        if base is None:
+            raise InputError(model.source, "floating base", "its motion is needed (rnea(..., base=BaseMotion(...)))")
+        # The free flyer's coordinates follow the joints' (the kernel's q_{n+k}, qd_{n+k}, tau_{n+k}).
+        q_base, qd_base, qdd_base = base.coordinates(T)
+        q_full, qd_full, qdd_full = (np.hstack([a, b]) for a, b in
+                                     ((q_full, q_base), (qd_full, qd_base), (qdd_full, qdd_base)))
+        width = n + 6
+        threads = 1
+    tau = np.empty((T, width))
     force = moment = None
     if wrenches:
         force = np.empty((T, n, 3))
         moment = np.empty((T, n, 3))
-    if T == 0 or n == 0:
+    if T == 0 or width == 0:
         tau.fill(0.0)
         if force is not None and moment is not None:
             force.fill(0.0)
@@ -92,14 +147,14 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
     block = max(1, int(block))
     starts = list(range(0, T, block))
     # Base: w_0 = ẇ_0 = 0 and v̇_0 = −g (gravity as a fictitious upward acceleration of the base).
-    base = base_acceleration(g)
+    base_input = base_acceleration(g)
     loads = body_force is not None
-    compiled = kernel(plan, base, loads, wrenches)
+    compiled = kernel(plan, base_input, loads, wrenches)
     inputs = (q_full, qd_full, qdd_full, None if g.ndim == 1 else g, body_force, body_moment)
     outputs = (tau, force, moment)
     threads = max(1, int(threads))
     if threads > 1 and len(starts) > 1:
-        if pool.run(plan, (base, loads, wrenches), threads, block, inputs, outputs):
+        if pool.run(plan, (base_input, loads, wrenches), threads, block, inputs, outputs):
             return tau, force, moment
     workspaces: queue.SimpleQueue = queue.SimpleQueue()
     for start in starts:
@@ -133,18 +188,22 @@ def body_loads(model: RobotModel, wrenches: Sequence[ExternalWrench], T: int):
 
     A wrench on a link fixed to a body is moved to the body origin: f_b = R f, n_b = R n + p × R f.
     Loads on links fixed to the base are carried by the base and change no joint torque.
+    With a floating base the arrays have one more row, the base body's (index n), which then carries
+    the loads on links fixed to the base.
     """
-    force = np.zeros((T, model.n_joints, 3))
-    moment = np.zeros((T, model.n_joints, 3))
+    n = model.n_joints
+    force = np.zeros((T, n + model.floating, 3))
+    moment = np.zeros((T, n + model.floating, 3))
     for wrench in wrenches:
         frame = model.frame(wrench.link)
         f = np.broadcast_to(np.asarray(wrench.force, float), (T, 3))
         m = np.broadcast_to(np.asarray(wrench.moment, float), (T, 3))
-        if frame.body < 0:
+        body = frame.body if frame.body >= 0 else n
+        if body == n and not model.floating:
             continue
         f_body = f @ frame.rotation.T
-        force[:, frame.body] += f_body
-        moment[:, frame.body] += m @ frame.rotation.T + cross_rows(frame.translation, f_body)
+        force[:, body] += f_body
+        moment[:, body] += m @ frame.rotation.T + cross_rows(frame.translation, f_body)
     return force, moment
 
 
@@ -157,13 +216,14 @@ def _check_series(name, array, T, dof):
 
 def inverse_dynamics(model: RobotModel, q, qd, qdd, *, gravity=DEFAULT_GRAVITY,
                      external_wrenches: Sequence[ExternalWrench] = (), friction: bool = True,
-                     wrenches: bool = False, threads: int = 1) -> InverseDynamicsResult:
+                     wrenches: bool = False, threads: int = 1, base: BaseMotion | None = None) -> InverseDynamicsResult:
     """Joint generalised forces along a trajectory of the independent joints.
 
     ``q``, ``qd``, ``qdd``: (T, dof) in the model's independent-joint order (rad, rad/s, rad/s²;
     m, m/s, m/s² for prismatic joints). ``gravity``: (3,) m/s², base frame.
     ``friction``: add viscous b_i q̇_i and Coulomb friction·sign(q̇_i) (3.26).
     ``threads``: parallel workers for the dynamics (processes; same result for any number).
+    ``base``: a floating base's motion (needed when ``model.floating``; ``gravity`` is then in the world).
     Returns :class:`InverseDynamicsResult`.
     """
     q = np.asarray(q, float)
@@ -181,11 +241,16 @@ def inverse_dynamics(model: RobotModel, q, qd, qdd, *, gravity=DEFAULT_GRAVITY,
         body_force, body_moment = body_loads(model, external_wrenches, T)
     tau_full, force, moment = rnea(model, q_full, qd_full, qdd_full, gravity=gravity,
                                    body_force=body_force, body_moment=body_moment, wrenches=wrenches,
-                                   threads=threads)
+                                   threads=threads, base=base)
+    base_force = base_moment = None
+    if model.floating:  # the free flyer's six columns follow the joints'
+        n = model.n_joints
+        base_force, base_moment = tau_full[:, n:n + 3], tau_full[:, n + 3:n + 6]
+        tau_full = tau_full[:, :n]
     if friction:
         tau_full = tau_full + friction_torque(model, qd_full)
     tau = reduce_mimic(model, tau_full)
     if not wrenches or force is None or moment is None:
-        return InverseDynamicsResult(tau)
+        return InverseDynamicsResult(tau, base_force=base_force, base_moment=base_moment)
     independent = model.independent
-    return InverseDynamicsResult(tau, force[:, independent], moment[:, independent])
+    return InverseDynamicsResult(tau, force[:, independent], moment[:, independent], base_force, base_moment)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..joints import JointKind, skew
+from ..joints import FREE_FLYER, JointKind, skew
 from ..model import RobotModel
 
 SNAP = 1e-15  # rotation entries this close to 0 or ±1 are taken as exact (URDF rpy = π/2 gives 6e-17);
@@ -101,6 +101,10 @@ def plan_for(model: RobotModel) -> Plan:
     kinds = model.kinds
     align = [kinds[i].aligned_frame(model.axis[i]) for i in range(model.n_joints)]
     joints = []
+    root = -1  # the parent of the root's children: the fixed world, or the floating base's body
+    if model.floating:
+        root = model.n_joints
+        joints.append(_base_plan(model, root))
     for i in depth_first_order(model):
         p = int(model.parent[i])
         A = align[i]
@@ -115,13 +119,26 @@ def plan_for(model: RobotModel) -> Plan:
         inertia_com = A.T @ model.inertia[i] @ A
         Io = inertia_com + m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))  # parallel axes
         joints.append(JointPlan(
-            index=i, parent=p, kind=kinds[i], Ct=Ct,
+            index=i, parent=p if p >= 0 else root, kind=kinds[i], Ct=Ct,
             L=np.hstack([Ct, -skew(tc) @ Ct]), U=-skew(tc), C=C, NC=np.hstack([C, skew(t) @ C]),
             F=np.hstack([m * np.eye(3), -skew(h)]), N=np.hstack([Io, skew(h)]), H=-skew(h), Io=Io,
             A=snap(A), At=snap(A.T), armature=float(model.armature[i])))
     plan = Plan(tuple(joints), model.n_joints)
     _plans[key] = (weakref.ref(model, _forget(key)), plan)
     return plan
+
+
+def _base_plan(model: RobotModel, index: int) -> JointPlan:
+    """The floating base's body (the links fixed to the base link) as body ``index`` = n, after the
+    joints: its free-flyer joint hangs from the world, its aligned frame is the base frame, so the
+    root joints' placements (given in the base frame) hold unchanged."""
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    c, m = np.asarray(model.base_com, float), float(model.base_mass)
+    h = m * c
+    Io = np.asarray(model.base_inertia, float) + m * (np.dot(c, c) * eye - np.outer(c, c))  # parallel axes
+    return JointPlan(index=index, parent=-1, kind=FREE_FLYER, Ct=eye, L=np.hstack([eye, zero]), U=zero, C=eye,
+                     NC=np.hstack([eye, zero]), F=np.hstack([m * eye, -skew(h)]), N=np.hstack([Io, skew(h)]),
+                     H=-skew(h), Io=Io, A=eye, At=eye, armature=0.0)
 
 
 def _forget(key: int):

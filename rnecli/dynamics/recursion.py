@@ -25,7 +25,7 @@ import numpy as np
 
 from ..defaults import GRAVITY
 from ..model import RobotModel
-from ..tracer import Kernel, Program, Vec, compile_program, cross
+from ..tracer import Kernel, Program, Scalar, Vec, compile_program, cross
 from .plan import Plan, plan_for
 
 
@@ -58,6 +58,10 @@ def trace(plan: Plan, base, loads: bool, wrenches: bool) -> Program:
         """The backward pass of body j, once its whole subtree has added its forces into it."""
         i, p = j.index, j.parent
         f, n = body_loads[i]
+        if j.kind.nv != 1:  # a floating base: its generalised force is its wrench, tau_{n+k} (it has no parent)
+            for k, component in enumerate(j.kind.generalised_force(f, n)):
+                program.store(f"tau_{i + k}", component)
+            return
         # (3.26): τ_i = Sᵀ (n_i, f_i), plus armature·q̈_i, the rotor's inertia (friction is added outside)
         (tau,) = j.kind.generalised_force(f, n)
         if j.armature:
@@ -80,7 +84,15 @@ def trace(plan: Plan, base, loads: bool, wrenches: bool) -> Program:
     for j in plan.joints:
         i, p = j.index, j.parent
         w_p, dw_p, dv_p = state[p] if p >= 0 else (zero, zero, g)
-        q, qd, qdd = program.input(f"q_{i}"), program.input(f"qd_{i}"), program.input(f"qdd_{i}")
+        q: Scalar | Vec
+        qd: Scalar | Vec
+        qdd: Scalar | Vec
+        if j.kind.nq == 1:
+            q, qd, qdd = program.input(f"q_{i}"), program.input(f"qd_{i}"), program.input(f"qdd_{i}")
+        else:  # a floating base, body n: its coordinates follow the joints' (q_{n+k}, qd_{n+k}, qdd_{n+k})
+            q = program.inputs_of(f"q_{i + k}" for k in range(j.kind.nq))
+            qd = program.inputs_of(f"qd_{i + k}" for k in range(j.kind.nv))
+            qdd = program.inputs_of(f"qdd_{i + k}" for k in range(j.kind.nv))
         W = j.Ct @ w_p  # (3.13) the parent's ω, in this joint's frame at q = 0
         D = j.Ct @ dw_p  # (3.14) the parent's ω̇
         # (3.18) the origin's acceleration from the parent's motion: v̇_p + ω̇_p × p* + ω_p × (ω_p × p*)

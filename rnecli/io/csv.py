@@ -18,7 +18,7 @@ import numpy as np
 
 from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
-from ..trajectory import Trajectory, check_finite, check_time
+from ..trajectory import BASE_FIELDS, Trajectory, check_finite, check_time
 from .atomic import AtomicOutput
 
 if TYPE_CHECKING:
@@ -56,6 +56,80 @@ def parse_header(columns, source, *, require_time=True):
     if not layout["position"]:
         raise InputError(source, "header", "expected position columns ('position/<joint>' or '<joint>')")
     return time_column, layout
+
+
+#: A floating base's input columns: ``base/<field>/<axis>`` (docs/method.md, "A floating base").
+BASE_COLUMNS = {"position": "xyz", "orientation": "xyzw", "linear_velocity": "xyz", "angular_velocity": "xyz",
+                "linear_acceleration": "xyz", "angular_acceleration": "xyz"}
+
+
+def parse_base_and_load_columns(columns, source):
+    """The floating base's and the time-varying loads' columns of a header.
+
+    Returns ``(base, loads)``: ``base`` {field: [column per axis]} for each complete ``base/<field>/…``
+    group (see :data:`BASE_COLUMNS`); ``loads`` {link: [6 columns or None]}: ``wrench/<link>/force/x|y|z``
+    then ``wrench/<link>/moment/x|y|z`` (a missing force or moment group is zero). A group with some of
+    its axes only is an error naming the first one missing."""
+    names = set(columns)
+    base: dict[str, list[str]] = {}
+    for field, axes in BASE_COLUMNS.items():
+        group = [f"base/{field}/{axis}" for axis in axes]
+        found = [c for c in group if c in names]
+        if found and len(found) < len(group):
+            missing = next(c for c in group if c not in names)
+            raise InputError(source, "header", f"has '{found[0]}' but no '{missing}' (give every axis of "
+                             f"base/{field}, or none)")
+        if found:
+            base[field] = group
+    if base and not ("position" in base and "orientation" in base):
+        what = "base/position/x|y|z" if "position" not in base else "base/orientation/x|y|z|w"
+        raise InputError(source, "header", f"has base/ columns but not {what} (a floating base needs its pose)")
+    loads: dict[str, list] = {}
+    for name in columns:
+        parts = name.split("/")
+        if len(parts) < 4 or parts[0] != "wrench" or parts[-2] not in ("force", "moment"):
+            continue
+        link = "/".join(parts[1:-2])
+        if link in loads:
+            continue
+        entry: list = []
+        for kind in ("force", "moment"):
+            group = [f"wrench/{link}/{kind}/{axis}" for axis in "xyz"]
+            found = [c for c in group if c in names]
+            if found and len(found) < 3:
+                missing = next(c for c in group if c not in names)
+                raise InputError(source, "header", f"has '{found[0]}' but no '{missing}' (give x, y and z)")
+            entry += group if found else [None] * 3
+        loads[link] = entry
+    return base, loads
+
+
+def _base_and_load_series(batch, base, loads, source, first_row) -> dict:
+    """This batch's floating-base and load series (the orientation checked and normalised, 3.62)."""
+    from .. import rotations
+
+    series: dict = {}
+    rows = batch.num_rows
+    for field, group in base.items():
+        values = np.column_stack([_batch_column(batch, c, source, first_row) for c in group])
+        check_finite(values, group, source, None, first_row=first_row)
+        if field == "orientation":
+            values, deviation = rotations.normalised(values)
+            worst = int(np.argmax(deviation))
+            if deviation[worst] > rotations.UNIT_ERROR:
+                raise InputError(source, f"row {first_row + worst}, columns 'base/orientation/x|y|z|w'",
+                                 f"expected a unit quaternion, got norm {1.0 + float(deviation[worst]):.6g} "
+                                 f"(beyond 1 ± {rotations.UNIT_ERROR:g})")
+            series["quaternion_deviation"] = np.full(rows, float(deviation[worst]))
+        series[f"base_{field}"] = values
+    for link, group in loads.items():
+        values = np.zeros((rows, 6))
+        for k, column in enumerate(group):
+            if column is not None:
+                values[:, k] = _batch_column(batch, column, source, first_row)
+        check_finite(values, [c or "" for c in group], source, None, first_row=first_row)
+        series[f"load:{link}"] = values
+    return series
 
 
 def _header_preview(columns, shown=5) -> str:
@@ -135,6 +209,8 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
         layout = {q: {j: c for j, c in columns.items() if j in wanted} for q, columns in layout.items()}
     joints = tuple(layout["position"])
     used = ([time_column] if time_column else []) + [c for q in QUANTITIES for c in layout[q].values()]
+    base, loads = parse_base_and_load_columns(header, source)
+    used += [c for group in base.values() for c in group] + [c for g in loads.values() for c in g if c]
     present = {q: all(j in layout[q] for j in joints) and bool(layout[q]) for q in QUANTITIES[1:]}
     for quantity in QUANTITIES[1:]:
         if layout[quantity] and not present[quantity]:
@@ -198,6 +274,8 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
                     values[:, k] = _batch_column(batch, layout[quantity][joint], source, first_row)
                 check_finite(values, [layout[quantity][j] for j in joints], source, None, first_row=first_row)
                 series[quantity] = values
+        if base or loads:
+            series.update(_base_and_load_series(batch, base, loads, source, first_row))
         first_row += rows
         if carry is not None:
             series = {key: np.concatenate([carry[key], value]) for key, value in series.items()}
@@ -217,9 +295,14 @@ def _trajectory_chunk(series, start, stop, joints, source, file_joints) -> Traje
     def cut(name):
         values = series.get(name)
         return None if values is None else values[start:stop]
+    metadata: dict = {"file_joints": file_joints}
+    deviation = cut("quaternion_deviation")
+    if deviation is not None and deviation.size:
+        metadata["quaternion_deviation"] = float(deviation.max())  # |‖q‖ − 1| normalised away: warned about
     return Trajectory(time=cut("time"), joint_names=joints, position=cut("position"), velocity=cut("velocity"),
                       acceleration=cut("acceleration"), effort=cut("effort"), source=source,
-                      metadata={"file_joints": file_joints})
+                      metadata=metadata, **{name: cut(name) for name in BASE_FIELDS},
+                      loads={key[5:]: value[start:stop] for key, value in series.items() if key.startswith("load:")})
 
 
 def _conversion_error(path, used, error) -> InputError:
@@ -240,34 +323,36 @@ def read_csv_trajectory(path, *, require_time: bool = True) -> Trajectory:
     return concatenate(chunks)
 
 
-def result_columns(joint_names, *, quantities, extra=(), wrenches=False) -> list[str]:
-    """The output header: ``time``, per-joint quantities, extras, then wrench components."""
+def result_columns(joint_names, *, quantities, extra=(), wrenches=False, scalars=()) -> list[str]:
+    """The output header: ``time``, per-joint quantities, extras, wrench components, then ``scalars``
+    (single columns, e.g. a floating base's ``base/force/x``)."""
     columns = ["time"]
     for quantity in tuple(quantities) + tuple(extra):
         columns += [f"{quantity}/{j}" for j in joint_names]
     if wrenches:
         for kind in ("force", "moment"):
             columns += [f"{kind}/{j}/{axis}" for j in joint_names for axis in "xyz"]
-    return columns
+    return columns + list(scalars)
 
 
 class CsvResultWriter:
     """Write result chunks to a CSV file atomically (``-`` for standard output).
 
     Each chunk is a mapping of ``time`` (T,) and per-joint arrays (T, n) keyed by quantity, plus
-    ``force``/``moment`` (T, n, 3) when wrenches are written.
+    ``force``/``moment`` (T, n, 3) when wrenches are written, and a (T,) array per ``scalars`` column.
     """
 
     def __init__(self, path, joint_names, *, quantities=("position", "velocity", "acceleration", "effort"),
-                 extra=(), wrenches=False, absolute_time=False, threads: int = 1):
+                 extra=(), wrenches=False, absolute_time=False, threads: int = 1, scalars=()):
         self.path = path
         self.absolute_time = absolute_time  # write time_ns / 1e9 (e.g. epoch seconds from MCAP) when chunks have it
         self.joint_names = tuple(joint_names)
         self.quantities = tuple(quantities)
         self.extra = tuple(extra)
         self.wrenches = wrenches
+        self.scalars = tuple(scalars)
         self.columns = result_columns(self.joint_names, quantities=self.quantities, extra=self.extra,
-                                      wrenches=wrenches)
+                                      wrenches=wrenches, scalars=self.scalars)
         self.threads = max(1, int(threads))
         self._output = AtomicOutput(path)
         self._handle: IO[bytes] | None = None  # from __enter__
@@ -318,6 +403,7 @@ class CsvResultWriter:
             for kind in ("force", "moment"):
                 values = chunk[kind]
                 arrays += [np.ascontiguousarray(values[:, j, k]) for j in range(values.shape[1]) for k in range(3)]
+        arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
         batch = pa.RecordBatch.from_arrays(arrays, schema=self._schema)
         if self._pool is None:
             raise RuntimeError("CsvResultWriter.write() outside its with block")

@@ -1,0 +1,234 @@
+"""A floating base (issue 12): the free-flyer kind against Pinocchio's JointModelFreeFlyer on real
+robots, the momentum identity, derivatives on rotations, CSV inputs and outputs, bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oracle import pin_configuration, record
+from rnecli.dynamics import BaseMotion, ExternalWrench, body_loads, expand_mimic, inverse_dynamics, reduce_mimic, rnea
+from rnecli.dynamics.centroidal import centroidal
+from rnecli.loaders import load_robot
+from rnecli.rotations import from_rotation_vector, multiply
+
+DATA = Path(__file__).resolve().parent / "data" / "floating"
+ROBOTS = ["talos_reduced", "g1_29dof_with_hand_rev_1_0", "solo12", "anymal-kinova", "pr2"]
+ORACLE_TOL = 1e-9
+
+
+def random_base(rng, T):
+    quat = rng.normal(size=(T, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return BaseMotion(orientation=quat, angular_velocity=rng.normal(size=(T, 3)),
+                      linear_acceleration=rng.normal(size=(T, 3)) * 3, angular_acceleration=rng.normal(size=(T, 3)),
+                      position=rng.normal(size=(T, 3)), linear_velocity=rng.normal(size=(T, 3)))
+
+
+def floating_model(name, tmp_path):
+    """The robot as --floating-base makes it; for the G1, through the URDF's own floating joint
+    (commented out in the file: uncommented here)."""
+    path = DATA / f"{name}.urdf"
+    if name.startswith("g1"):
+        text = path.read_text().replace("<!-- <link name=\"world\"></link>", "<link name=\"world\"></link>")
+        text = text.replace("<child link=\"pelvis\"/>\n  </joint> -->", "<child link=\"pelvis\"/>\n  </joint>")
+        floating = tmp_path / path.name
+        floating.write_text(text)
+        model = load_robot(floating)
+        assert model.floating and model.base_link == "pelvis" and "world" not in model.frames
+        return model
+    return load_robot(path).with_floating_base()
+
+
+def pinocchio_free_flyer(pin, model, path, q, qd, qdd, base: BaseMotion, loads):
+    """Pinocchio's RNEA on its own reading of the URDF with a JointModelFreeFlyer root: (T, 6) base
+    wrench (tau[0:6]) and (T, n) joint τ in our joint order (mimic joints as independent joints)."""
+    pm = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    data = pm.createData()
+    names = model.joint_names
+    v_index = np.array([pm.joints[pm.getJointId(name)].idx_v for name in names])
+    T = q.shape[0]
+    base_out, tau_out = np.empty((T, 6)), np.empty((T, len(names)))
+    for t in range(T):
+        qp = pin_configuration(pm, names, q[t])
+        qp[0:3], qp[3:7] = base.position[t], base.orientation[t]
+        v, a = np.zeros(pm.nv), np.zeros(pm.nv)
+        v[v_index], a[v_index] = qd[t], qdd[t]
+        w, lin = base.angular_velocity[t], base.linear_velocity[t]
+        v[0:3], v[3:6] = lin, w
+        # Pinocchio's linear part of a free flyer's acceleration is d/dt of the base-frame velocity:
+        # the classical acceleration minus ω × v.
+        a[0:3], a[3:6] = base.linear_acceleration[t] - np.cross(w, lin), base.angular_acceleration[t]
+        fext = [pin.Force.Zero() for _ in range(pm.njoints)]
+        for load in loads:
+            frame = pm.frames[pm.getFrameId(load.link)]
+            R, p = frame.placement.rotation, frame.placement.translation
+            f = -(R @ np.broadcast_to(load.force, (T, 3))[t])  # applied to the body: the opposite of ours
+            n = -(R @ np.broadcast_to(load.moment, (T, 3))[t]) + np.cross(p, f)
+            fext[frame.parentJoint] += pin.Force(f, n)
+        out = pin.rnea(pm, data, qp, v, a, fext)
+        base_out[t], tau_out[t] = out[0:6], out[v_index]
+    return base_out, tau_out
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_free_flyer_against_pinocchio_on_real_robots(name, tmp_path):
+    pin = pytest.importorskip("pinocchio")
+    model = floating_model(name, tmp_path)
+    rng = np.random.default_rng(sum(map(ord, name)))
+    T, n = 12, model.n_joints
+    q, qd, qdd = rng.uniform(-1.5, 1.5, size=(T, n)), rng.normal(size=(T, n)), rng.normal(size=(T, n)) * 2
+    base = random_base(rng, T)
+    # Loads on several links: feet/hands-like leaves, the base link itself, and one constant.
+    leaves = [model.link_names[i] for i in range(n) if i not in set(model.parent.tolist())]
+    links = leaves[:3] + [model.base_link]
+    loads = [ExternalWrench(link, rng.normal(size=(T, 3)) * 20, rng.normal(size=(T, 3)) * 2) for link in links]
+    loads.append(ExternalWrench(leaves[-1], np.array([1.0, -2.0, 30.0]), np.array([0.1, 0.2, -0.3])))
+    force, moment = body_loads(model, loads, T)
+    assert force.shape == (T, n + 1, 3)
+    tau, _, _ = rnea(model, q, qd, qdd, base=base, body_force=force, body_moment=moment)
+    source = DATA / f"{name}.urdf"
+    base_pin, tau_pin = pinocchio_free_flyer(pin, model, source, q, qd, qdd, base, loads)
+    scale = 1.0 + np.abs(base_pin).max()
+    error_base = np.abs(tau[:, n:] - base_pin).max() / scale
+    error_tau = np.abs(tau[:, :n] - tau_pin).max() / (1.0 + np.abs(tau_pin).max())
+    record(f"free flyer: {name} base wrench", tau[:, n:] / scale, base_pin / scale)
+    record(f"free flyer: {name} joint tau", tau[:, :n], tau_pin)
+    assert error_base <= ORACLE_TOL and error_tau <= ORACLE_TOL, (error_base, error_tau)
+    # The public entry point splits the base wrench off (mimic joints expanded from their masters).
+    independent = model.independent
+    result = inverse_dynamics(model, q[:, independent], qd[:, independent], qdd[:, independent], base=base,
+                              external_wrenches=loads, friction=False, wrenches=True)
+    full = [expand_mimic(model, x[:, independent], derivative=k > 0) for k, x in enumerate((q, qd, qdd))]
+    expected, _, _ = rnea(model, *full, base=base, body_force=force, body_moment=moment)
+    np.testing.assert_array_equal(result.tau, reduce_mimic(model, expected[:, :n]))
+    np.testing.assert_array_equal(result.base_force, expected[:, n:n + 3])
+    np.testing.assert_array_equal(result.base_moment, expected[:, n + 3:])
+
+
+def test_free_flyer_bit_identical_across_blocks():
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    rng = np.random.default_rng(3)
+    T, n = 301, model.n_joints
+    q, qd, qdd = rng.normal(size=(3, T, n))
+    base = random_base(rng, T)
+    gravity = rng.normal(size=(T, 3))
+    for kwargs in ({}, {"gravity": gravity}):
+        whole = rnea(model, q, qd, qdd, base=base, **kwargs)
+        for block in (5, 64):
+            for a, b in zip(rnea(model, q, qd, qdd, base=base, block=block, **kwargs), whole):
+                np.testing.assert_array_equal(a, b)
+        # threads > 1 runs in this process for a floating base: the same numbers
+        np.testing.assert_array_equal(rnea(model, q, qd, qdd, base=base, threads=2, **kwargs)[0], whole[0])
+
+
+def momenta(model, t, motion):
+    """Centroidal quantities at times t from a motion function."""
+    q, qd, _, base = motion(t)
+    return centroidal(model, q, qd, base.orientation, base.position, base.linear_velocity, base.angular_velocity)
+
+
+def analytic_motion(model, rng):
+    """A smooth motion: joints and base rotation vector and position as sums of sines, with exact
+    derivatives of the joints and the base position; the base's angular rates from finite differences
+    of a 4th-order stencil (truncation ~1e-12, rounding ~1e-11 at h = 2e-3)."""
+    n = model.n_joints
+    amp, freq, phase = rng.uniform(0.2, 0.8, n), rng.uniform(0.5, 2.0, n), rng.uniform(0, 6, n)
+    r_amp, r_freq, r_phase = rng.uniform(0.3, 1.0, 3), rng.uniform(0.3, 1.5, 3), rng.uniform(0, 6, 3)
+    p_amp, p_freq = rng.uniform(0.1, 0.5, 3), rng.uniform(0.5, 2.0, 3)
+
+    def quat(t):
+        r = r_amp * np.sin(np.outer(t, r_freq) + r_phase)
+        return from_rotation_vector(r)
+
+    def rates(t, h=2e-3):
+        qs = [quat(t + k * h) for k in (-2, -1, 0, 1, 2)]
+        q_dot = (qs[0] - 8 * qs[1] + 8 * qs[3] - qs[4]) / (12 * h)
+        q_ddot = (-qs[0] + 16 * qs[1] - 30 * qs[2] + 16 * qs[3] - qs[4]) / (12 * h * h)
+        conj = qs[2] * np.array([-1, -1, -1, 1.0])
+        return 2 * multiply(conj, q_dot)[:, :3], 2 * multiply(conj, q_ddot)[:, :3]
+
+    def motion(t):
+        arg = np.outer(t, freq) + phase
+        q = amp * np.sin(arg)
+        qd = amp * freq * np.cos(arg)
+        qdd = -amp * freq**2 * np.sin(arg)
+        orientation = quat(t)
+        from rnecli.rotations import rotate_back
+        p = p_amp * np.sin(np.outer(t, p_freq))
+        p_dot = p_amp * p_freq * np.cos(np.outer(t, p_freq))
+        p_ddot = -p_amp * p_freq**2 * np.sin(np.outer(t, p_freq))
+        w, dw = rates(t)
+        base = BaseMotion(orientation, w, rotate_back(orientation, p_ddot), dw, position=p,
+                          linear_velocity=rotate_back(orientation, p_dot))
+        return q, qd, qdd, base
+    return motion
+
+
+@pytest.mark.parametrize("name", ["solo12", "talos_reduced"])
+def test_momentum_identity(name):
+    """With no loads, the base wrench is what changes the momentum (3.65): in the world,
+    R f = dP/dt − M g, and R n = dL_o/dt + ṗ × P − (c − p) × M g, with L_o the angular momentum about
+    the base origin (moving at ṗ). The momenta come from positions and velocities only
+    (rnecli.dynamics.centroidal), differentiated numerically: independent of the recursion."""
+    from rnecli.rotations import rotate
+
+    model = load_robot(DATA / f"{name}.urdf").with_floating_base()
+    rng = np.random.default_rng(11)
+    motion = analytic_motion(model, rng)
+    t = np.linspace(0.1, 2.0, 9)
+    q, qd, qdd, base = motion(t)
+    result = inverse_dynamics(model, q, qd, qdd, base=base, friction=False)
+    h = 1e-3
+    samples = [momenta(model, t + k * h, motion) for k in (-2, -1, 0, 1, 2)]
+
+    def d_dt(values):
+        return (values[0] - 8 * values[1] + 8 * values[3] - values[4]) / (12 * h)
+    mid = samples[2]
+    M, g = mid.mass, np.array([0.0, 0.0, -9.81])
+    P_dot = d_dt([s.linear for s in samples])
+    force_world = rotate(base.orientation, result.base_force)
+    scale = np.abs(force_world).max()
+    np.testing.assert_allclose(force_world, P_dot - M * g, rtol=0, atol=1e-8 * scale)
+    p = base.position
+    L_o = [s.angular + np.cross(s.com - motion(t + k * h)[3].position, s.linear)
+           for k, s in zip((-2, -1, 0, 1, 2), samples)]
+    p_dot = rotate(base.orientation, base.linear_velocity)
+    expected = d_dt(L_o) + np.cross(p_dot, mid.linear) - np.cross(mid.com - p, M * g)
+    moment_world = rotate(base.orientation, result.base_moment)
+    np.testing.assert_allclose(moment_world, expected, rtol=0, atol=1e-8 * np.abs(moment_world).max())
+    record(f"momentum identity: {name} force", force_world / scale, (P_dot - M * g) / scale)
+
+
+def _urdf(joints_xml, links=("world", "base", "b")):
+    inertial = '<inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>'
+    return (f'<robot name="r">{"".join(f"<link name={chr(34)}{n}{chr(34)}>{inertial}</link>" for n in links)}'
+            f'{joints_xml}</robot>')
+
+
+def test_urdf_floating_joint_from_the_world_frees_its_child(tmp_path):
+    path = tmp_path / "f.urdf"
+    path.write_text(_urdf('<joint name="free" type="floating"><parent link="world"/><child link="base"/></joint>'
+                          '<joint name="j" type="continuous"><parent link="base"/><child link="b"/>'
+                          '<axis xyz="0 0 1"/></joint>'))
+    model = load_robot(path)
+    assert model.floating and model.base_link == "base" and model.joint_names == ("j",)
+    assert model.base_mass == 1.0 and "world" not in model.frames
+
+
+@pytest.mark.parametrize("joints_xml, expected", [
+    ('<joint name="free" type="floating"><parent link="base"/><child link="b"/></joint>'
+     '<joint name="j" type="fixed"><parent link="world"/><child link="base"/></joint>',
+     "joint 'free': a floating joint is supported only from the root (world) link"),
+    ('<joint name="p" type="planar"><parent link="world"/><child link="base"/></joint>'
+     '<joint name="j" type="fixed"><parent link="base"/><child link="b"/></joint>',
+     "joint 'p': planar joints are not supported yet"),
+])
+def test_floating_or_planar_joint_elsewhere_is_one_clear_line(tmp_path, joints_xml, expected):
+    from conftest import assert_one_line_input_error
+
+    path = tmp_path / "f.urdf"
+    path.write_text(_urdf(joints_xml))
+    assert_one_line_input_error(lambda: load_robot(path), path, expected)
