@@ -232,3 +232,198 @@ def test_floating_or_planar_joint_elsewhere_is_one_clear_line(tmp_path, joints_x
     path = tmp_path / "f.urdf"
     path.write_text(_urdf(joints_xml))
     assert_one_line_input_error(lambda: load_robot(path), path, expected)
+
+
+# ----- derivatives on rotations and the CSV path --------------------------------------------------
+
+
+def _rx(phi):
+    c, s = np.cos(phi), np.sin(phi)
+    out = np.zeros((phi.size, 3, 3))
+    out[:, 0, 0] = 1.0
+    out[:, 1, 1], out[:, 1, 2], out[:, 2, 1], out[:, 2, 2] = c, -s, s, c
+    return out
+
+
+def analytic_base(t):
+    """R(t) = Rz(θ) Rx(φ), θ = 3.5 sin(t/2) passing through ±π, φ = 0.5 sin(1.3 t); a translation.
+    Returns quaternion (canonical w ≥ 0, so it flips sign as θ crosses ±π), body ω and ω̇, position,
+    velocity and acceleration (world)."""
+    theta, theta_d, theta_dd = 3.5 * np.sin(t / 2), 1.75 * np.cos(t / 2), -0.875 * np.sin(t / 2)
+    phi, phi_d, phi_dd = 0.5 * np.sin(1.3 * t), 0.65 * np.cos(1.3 * t), -0.845 * np.sin(1.3 * t)
+    qz = np.stack([0 * t, 0 * t, np.sin(theta / 2), np.cos(theta / 2)], axis=1)
+    qx = np.stack([np.sin(phi / 2), 0 * t, 0 * t, np.cos(phi / 2)], axis=1)
+    quat = multiply(qz, qx)
+    quat *= np.where(quat[:, 3] < 0, -1.0, 1.0)[:, None]
+    ez, ex = np.array([0.0, 0, 1]), np.array([1.0, 0, 0])
+    rz_in_body = np.einsum("tji,j->ti", _rx(phi), ez)  # Rx(φ)ᵀ e_z
+    w = rz_in_body * theta_d[:, None] + ex * phi_d[:, None]
+    dw = (rz_in_body * theta_dd[:, None] - (phi_d * theta_d)[:, None] * np.cross(ex, rz_in_body)
+          + ex * phi_dd[:, None])
+    p = np.stack([0.3 * t, 0.2 * np.sin(t), 0.5 + 0.05 * np.cos(2 * t)], axis=1)
+    p_d = np.stack([0.3 + 0 * t, 0.2 * np.cos(t), -0.1 * np.sin(2 * t)], axis=1)
+    p_dd = np.stack([0 * t, -0.2 * np.sin(t), -0.2 * np.cos(2 * t)], axis=1)
+    return quat, w, dw, p, p_d, p_dd
+
+
+def test_angular_rates_from_a_quaternion_series_with_sign_flips():
+    from rnecli.trajectory import Trajectory, complete_base_derivatives
+
+    t = np.arange(4001) / 1000.0  # 1 kHz
+    quat, w, dw, p, _, _ = analytic_base(t)
+    assert np.any(np.einsum("ti,ti->t", quat[1:], quat[:-1]) < 0)  # the file flips sign
+    flipped = quat.copy()
+    flipped[::7] *= -1.0  # and more flips, every 7th sample
+    for method, tolerance in (("central", 1e-6), ("spline", 1e-6)):
+        traj = Trajectory(t, (), np.zeros((t.size, 0)), np.zeros((t.size, 0)), np.zeros((t.size, 0)),
+                          base_position=p, base_orientation=flipped)
+        done = complete_base_derivatives(traj, method)
+        interior = slice(2, -2)
+        np.testing.assert_allclose(done.base_angular_velocity[interior], w[interior], rtol=0, atol=tolerance)
+        np.testing.assert_allclose(done.base_angular_acceleration[interior], dw[interior], rtol=0, atol=tolerance)
+        record(f"derived base angular velocity ({method}, 1 kHz)", done.base_angular_velocity[interior], w[interior])
+        record(f"derived base angular acceleration ({method}, 1 kHz)", done.base_angular_acceleration[interior],
+               dw[interior])
+
+
+def write_floating_csv(path, model, t, *, flips=True, loads=None):
+    """A CSV of the analytic base motion and sinusoidal joints; returns the exact (q, q̇, q̈, base)."""
+    from rnecli.rotations import rotate_back
+
+    quat, w, dw, p, p_d, p_dd = analytic_base(t)
+    n = model.dof
+    k = np.arange(1, n + 1)
+    q = 0.4 * np.sin(np.outer(t, 0.7 + 0.1 * k) + k)
+    qd = 0.4 * (0.7 + 0.1 * k) * np.cos(np.outer(t, 0.7 + 0.1 * k) + k)
+    qdd = -0.4 * (0.7 + 0.1 * k) ** 2 * np.sin(np.outer(t, 0.7 + 0.1 * k) + k)
+    written = quat.copy()
+    if flips:
+        written[::5] *= -1.0
+    columns = {"time": t}
+    for j, name in enumerate(model.independent_names):
+        columns[f"position/{name}"] = q[:, j]
+    for axis, values in zip("xyz", p.T):
+        columns[f"base/position/{axis}"] = values
+    for axis, values in zip("xyzw", written.T):
+        columns[f"base/orientation/{axis}"] = values
+    for link, values in (loads or {}).items():
+        for k6, name in enumerate([f"force/{a}" for a in "xyz"] + [f"moment/{a}" for a in "xyz"]):
+            columns[f"wrench/{link}/{name}"] = values[:, k6]
+    header = ",".join(columns)
+    data = np.column_stack(list(columns.values()))
+    path.write_text(header + "\n" + "\n".join(",".join(repr(float(x)) for x in row) for row in data) + "\n")
+    base = BaseMotion(quat, w, rotate_back(quat, p_dd), dw, position=p, linear_velocity=rotate_back(quat, p_d))
+    return q, qd, qdd, base
+
+
+def read_csv_columns(path):
+    import csv
+
+    with open(path) as handle:
+        rows = list(csv.reader(handle))
+    return {name: np.array([float(r[k]) for r in rows[1:]]) for k, name in enumerate(rows[0])}
+
+
+def test_csv_floating_base_torques_chunked_and_against_the_analytic_motion(tmp_path):
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    t = np.arange(3001) / 1000.0
+    T = t.size
+    rng = np.random.default_rng(5)
+    foot = [model.link_names[i] for i in range(model.n_joints) if i not in set(model.parent.tolist())][:2]
+    loads = {link: rng.normal(size=(T, 6)) * np.array([5, 5, 20, 0.5, 0.5, 0.5]) for link in foot}
+    path = tmp_path / "walk.csv"
+    q, qd, qdd, base = write_floating_csv(path, model, t, loads=loads)
+    options = TorqueOptions(friction=False, external_wrenches=(
+        ExternalWrench(foot[0], np.array([0.0, 0.0, 3.0]), np.zeros(3)),))
+    outputs = []
+    for chunk_rows in (65536, 97, 5):
+        out = tmp_path / f"out{chunk_rows}.csv"
+        run_torques(DATA / "solo12.urdf", path, out, options, model=model, read_options={"chunk_rows": chunk_rows})
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1] == outputs[2]  # results do not depend on the chunk size
+    smoothed = []
+    for chunk_rows in (65536, 61):
+        out = tmp_path / f"savgol{chunk_rows}.csv"
+        run_torques(DATA / "solo12.urdf", path, out, TorqueOptions(derive="savgol", window=15), model=model,
+                    read_options={"chunk_rows": chunk_rows})
+        smoothed.append(out.read_bytes())
+    assert smoothed[0] == smoothed[1]
+    columns = read_csv_columns(tmp_path / "out65536.csv")
+    all_loads = [ExternalWrench(link, v[:, :3], v[:, 3:]) for link, v in loads.items()]
+    all_loads += list(options.external_wrenches)
+    exact = inverse_dynamics(model, q, qd, qdd, base=base, external_wrenches=all_loads, friction=False)
+    tau = np.column_stack([columns[f"effort/{name}"] for name in model.independent_names])
+    assert np.abs(tau - exact.tau).max() < 1e-3
+    base_force = np.column_stack([columns[f"base/force/{a}"] for a in "xyz"])
+    base_moment = np.column_stack([columns[f"base/moment/{a}"] for a in "xyz"])
+    # The base wrench carries the whole robot's weight and motion: within 1e-3 of its size.
+    assert np.abs(base_force - exact.base_force).max() < 1e-3 * (1 + np.abs(exact.base_force).max())
+    assert np.abs(base_moment - exact.base_moment).max() < 1e-3 * (1 + np.abs(exact.base_moment).max())
+    record("CSV floating base: torques vs analytic (N·m)", tau, exact.tau)
+
+
+def test_bad_floating_input_is_one_clear_line(tmp_path):
+    from conftest import assert_one_line_input_error
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    t = np.arange(50) / 100.0
+    good = tmp_path / "good.csv"
+    write_floating_csv(good, model, t, flips=False)
+    text = good.read_text()
+    header, *rows = text.splitlines()
+    names = header.split(",")
+
+    def variant(name, edit):
+        path = tmp_path / name
+        path.write_text(edit(header, rows))
+        return path
+
+    def run(path):
+        return lambda: run_torques(DATA / "solo12.urdf", path, tmp_path / "o.csv", TorqueOptions(), model=model)
+
+    # a missing base column
+    k = names.index("base/orientation/w")
+    missing = variant("missing.csv", lambda h, r: "\n".join(",".join(x for i, x in enumerate(line.split(","))
+                                                                     if i != k) for line in [h, *r]) + "\n")
+    assert_one_line_input_error(run(missing), missing, "has 'base/orientation/x' but no 'base/orientation/w'")
+    kk = [names.index(f"base/{f}/{a}") for f in ("position", "orientation") for a in "xyzw" if f"base/{f}/{a}" in names]
+    no_base = variant("nobase.csv", lambda h, r: "\n".join(",".join(x for i, x in enumerate(line.split(","))
+                                                                    if i not in kk) for line in [h, *r]) + "\n")
+    assert_one_line_input_error(run(no_base), no_base, "the robot has a floating base: expected its pose")
+
+    # a quaternion far from unit norm: an error; slightly off: normalised, with a warning
+    def scale_row(factor):
+        def edit(h, r):
+            cells = r[3].split(",")
+            for axis in "xyzw":
+                i = names.index(f"base/orientation/{axis}")
+                cells[i] = repr(float(cells[i]) * factor)
+            return "\n".join([h, *r[:3], ",".join(cells), *r[4:]]) + "\n"
+        return edit
+    bad = variant("bad.csv", scale_row(1.05))
+    assert_one_line_input_error(run(bad), bad, "row 5, columns 'base/orientation/x|y|z|w': expected a unit quaternion")
+    assert not (tmp_path / "o.csv").exists()
+    slightly = variant("slightly.csv", scale_row(1.0 + 1e-4))
+    summary = run(slightly)()
+    assert any("normalised" in w for w in summary.warnings)
+    # a wrench column naming a missing link
+    wrong = variant("wrong.csv", lambda h, r: "\n".join([h + ",wrench/no_such_link/force/x,wrench/no_such_link/"
+                                                         "force/y,wrench/no_such_link/force/z"]
+                                                        + [line + ",1,2,3" for line in r]) + "\n")
+    (tmp_path / "o.csv").unlink()
+    assert_one_line_input_error(run(wrong), wrong, "column 'wrench/no_such_link/force/x': names no link")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_floating_base_on_a_dh_robot_is_refused(sample_data):
+    from conftest import assert_one_line_input_error
+    from rnecli.floating import floating_model
+
+    path = sample_data / "puma560.toml"
+    assert_one_line_input_error(lambda: floating_model(load_robot(path), path), path,
+                                "--floating-base: expected a URDF robot")

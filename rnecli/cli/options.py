@@ -499,3 +499,48 @@ def performance_options() -> Decorator:
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
     )
+
+
+# ----- floating base and loads ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FloatingBase(OptionGroup):
+    """A floating base (the robot's root link free, its motion from the trajectory) and what to
+    write of it."""
+
+    floating_base: bool = False
+    centroidal: bool = False
+    changed: tuple[str, ...] = ()
+
+    def model(self, model: RobotModel, robot) -> RobotModel:
+        """``model`` with its base free when asked (a URDF floating joint frees it anyway)."""
+        if self.centroidal and not (self.floating_base or model.floating):
+            raise click.BadParameter("needs a floating base (--floating-base, or a URDF floating joint)",
+                                     param_hint="--centroidal")
+        if not self.floating_base:
+            return model
+        from ..floating import floating_model
+
+        return floating_model(model, robot)
+
+
+def floating_base_options() -> Decorator:
+    """--floating-base, --centroidal (:class:`FloatingBase`)."""
+    return options(
+        click.option("--floating-base", is_flag=True,
+                     help="The robot's root link is a free body (6 DOF) whose motion the trajectory gives: CSV "
+                          "columns base/position/x|y|z (m, world = gravity's frame) and base/orientation/x|y|z|w "
+                          "(unit quaternion, base axes in the world); optional base/linear_velocity/*, "
+                          "base/angular_velocity/* (base frame, as in nav_msgs/Odometry), "
+                          "base/linear_acceleration/* (d²/dt² of the position, in the base frame) and "
+                          "base/angular_acceleration/* (derived with --derive when missing). Writes "
+                          "base/force/x|y|z and base/moment/x|y|z: the wrench (base frame, moment about the base "
+                          "origin) the world must apply to the base beyond the given loads. A URDF 'floating' "
+                          "joint from a world link means the same. --gravity is then in the world frame."),
+        click.option("--centroidal", is_flag=True,
+                     help="With a floating base: also write com/x|y|z (m) and the centroidal momentum "
+                          "momentum/linear/x|y|z (kg·m/s) and momentum/angular/x|y|z (kg·m²/s, about the CoM), "
+                          "world frame."),
+    )
+

@@ -8,9 +8,9 @@ import click
 
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, warn_model
-from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
-                      analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
-                      rerun_options, retime_limit_options, torque_model_options)
+from .options import (Analysis, FloatingBase, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel,
+                      ViewerError, analysis_options, flag, floating_base_options, mcap_options, output_option,
+                      performance_options, quiet_option, rerun_options, retime_limit_options, torque_model_options)
 from .retime import print_retime_summary
 
 
@@ -19,6 +19,7 @@ from .retime import print_retime_summary
 @click.argument("trajectory", type=click.Path(dir_okay=False))
 @output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output.")
 @torque_model_options()
+@floating_base_options()
 @quiet_option("Print nothing on success.")
 @mcap_options()
 @click.option("--retime", is_flag=True,
@@ -36,6 +37,12 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     'position/<joint>' columns (a bare '<joint>' header also means position), optionally
     'velocity/…', 'acceleration/…' and measured 'effort/…'; columns are matched to the model by
     joint name. Missing velocities/accelerations are derived (--derive).
+
+    Loads that vary in time: columns 'wrench/<link>/force/x|y|z' (N) and
+    'wrench/<link>/moment/x|y|z' (N·m), with the meaning of --wrench (what LINK exerts on its
+    environment, link frame, moment about the link origin; any link or fixed frame; added to the
+    --wrench loads). A force/torque sensor measures the opposite (the wrench applied to it): negate
+    such columns. A humanoid, legged or mobile robot: --floating-base (base/… columns).
 
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
     sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON); joints are
@@ -81,7 +88,8 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
                        {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
                         "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path})
-    model = load_robot(robot, model_options.params)
+    floating = FloatingBase.from_params(ctx)
+    model = floating.model(load_robot(robot, model_options.params), robot)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
@@ -111,7 +119,8 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
                      *([degrees_hint] if degrees_hint is not None else [])]
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
-                              read_options=read_options, writer_options=writer_options)
+                              read_options=read_options, writer_options=writer_options,
+                              extra_columns=centroidal_columns(model, floating))
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording
@@ -145,6 +154,16 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
             for violation in report.violations:
                 click.echo(violation_line(violation), err=True)
         ctx.exit(EXIT_LIMIT_EXCEEDED)
+
+
+def centroidal_columns(model, floating: FloatingBase) -> tuple:
+    """The --centroidal output columns, as the run's extra columns."""
+    if not floating.centroidal:
+        return ()
+    from ..floating import CENTROIDAL_COLUMNS, centroidal_columns as compute
+    from ..run import ExtraColumns
+
+    return (ExtraColumns(CENTROIDAL_COLUMNS, compute),)
 
 
 def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output) -> tuple[dict, dict]:
