@@ -13,11 +13,12 @@ for revolute joints, N for prismatic ones; one column per independent joint, mod
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
 
-from ..dynamics import body_loads, expand_mimic, friction_torque, reduce_mimic, rnea
+from ..dynamics import ExternalWrench, body_loads, expand_mimic, friction_torque, reduce_mimic, rnea
 from ..model import RobotModel
 from ..run import ExtraSeries
 
@@ -35,28 +36,57 @@ def torque_component(model: RobotModel, chunk, options, component: str) -> np.nd
 
     The five terms sum to the chunk's total τ up to rounding. One batched N–E pass per term.
     """
+    tau = _component_full(model, chunk, options, component)
+    return reduce_mimic(model, tau[:, :model.n_joints])
+
+
+def base_component(model: RobotModel, chunk, options, component: str) -> np.ndarray:
+    """A floating base's share of one term (the six base wrench rows: force, moment), (T, 6)."""
+    if component == "friction":
+        return np.zeros((chunk.trajectory.n_samples, 6))
+    return _component_full(model, chunk, options, component)[:, model.n_joints:]
+
+
+def _component_full(model: RobotModel, chunk, options, component: str) -> np.ndarray:
+    """One term on every moving joint (and, with a floating base, its six wrench rows after them).
+    A floating base's motion splits the same way: its angular velocity with q̇ (Coriolis), its
+    accelerations with q̈ (inertial); its linear velocity enters no term (3.60)."""
     q, qd, qdd = _full_state(model, chunk)
     zero = np.zeros_like(q)
     none = (0.0, 0.0, 0.0)
+    bases: dict = {}
+    if model.floating:
+        from ..pipeline import base_motion
+
+        full = base_motion(chunk.trajectory)
+        still = np.zeros_like(full.angular_velocity)
+        bases = {"gravity": {"base": dataclasses.replace(full, angular_velocity=still, linear_acceleration=still,
+                                                         angular_acceleration=still)},
+                 "inertial": {"base": dataclasses.replace(full, angular_velocity=still)},
+                 "coriolis": {"base": dataclasses.replace(full, linear_acceleration=still,
+                                                          angular_acceleration=still)}}
+        bases["external"] = bases["gravity"]
     if component == "gravity":
-        tau = rnea(model, q, zero, zero, gravity=options.gravity, wrenches=False)[0]
-    elif component == "inertial":
-        tau = rnea(model, q, zero, qdd, gravity=none, wrenches=False)[0]  # M(q) q̈, armature·q̈ included
-    elif component == "coriolis":
-        tau = rnea(model, q, qd, zero, gravity=none, wrenches=False)[0]  # C(q, q̇) q̇
+        tau = rnea(model, q, zero, zero, gravity=options.gravity, wrenches=False, **bases.get(component, {}))[0]
+    elif component == "inertial":  # M(q) q̈, armature·q̈ included
+        tau = rnea(model, q, zero, qdd, gravity=none, wrenches=False, **bases.get(component, {}))[0]
+    elif component == "coriolis":  # C(q, q̇) q̇
+        tau = rnea(model, q, qd, zero, gravity=none, wrenches=False, **bases.get(component, {}))[0]
     elif component == "friction":
         tau = friction_torque(model, qd) if options.friction else zero
     elif component == "external":
-        wrenches = options.external_wrenches  # constant loads (the pipeline refuses series)
+        # The constant loads and the chunk's time-varying ones (wrench/<link>/… columns).
+        wrenches = list(options.external_wrenches) + [ExternalWrench(link, v[:, :3], v[:, 3:])
+                                                      for link, v in chunk.trajectory.loads.items()]
         if not wrenches:
-            tau = zero
+            tau = np.zeros((q.shape[0], q.shape[1] + 6 * model.floating))
         else:
             force, moment = body_loads(model, wrenches, q.shape[0])
             tau = rnea(model, q, zero, zero, gravity=none, body_force=force, body_moment=moment,
-                       wrenches=False)[0]
+                       wrenches=False, **bases.get(component, {}))[0]
     else:
         raise ValueError(f"unknown torque component {component!r} (expected one of {', '.join(COMPONENTS)})")
-    return reduce_mimic(model, tau)
+    return tau
 
 
 def component_series(components: Sequence[str] = COMPONENTS) -> list[ExtraSeries]:
@@ -70,3 +100,19 @@ def residual_series() -> ExtraSeries:
     """``residual/<joint>`` = measured − computed effort; written only when the input has effort."""
     return ExtraSeries("residual", lambda model, chunk, options: chunk.trajectory.effort - chunk.result.tau,
                        when=lambda chunk: chunk.trajectory.effort is not None)
+
+
+def base_component_columns(components: Sequence[str] = COMPONENTS):
+    """A floating base's rows of the decomposition: ``<component>/base/force/x`` … ``/moment/z``
+    columns (N; N·m about the base origin; base frame), as ``run_torques(..., extra_columns=...)``."""
+    from ..run import BASE_WRENCH_COLUMNS, ExtraColumns
+
+    names = tuple(f"{c}/{column}" for c in components for column in BASE_WRENCH_COLUMNS)
+
+    def compute(model, chunk, options):
+        out = {}
+        for c in components:
+            values = base_component(model, chunk, options, c)
+            out.update({f"{c}/{column}": values[:, k] for k, column in enumerate(BASE_WRENCH_COLUMNS)})
+        return out
+    return ExtraColumns(names, compute)

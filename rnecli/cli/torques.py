@@ -120,7 +120,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
                               read_options=read_options, writer_options=writer_options,
-                              extra_columns=centroidal_columns(model, floating))
+                              extra_columns=floating_columns(model, floating, analysis.components))
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording
@@ -156,14 +156,18 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         ctx.exit(EXIT_LIMIT_EXCEEDED)
 
 
-def centroidal_columns(model, floating: FloatingBase) -> tuple:
-    """The --centroidal output columns, as the run's extra columns."""
-    if not floating.centroidal:
-        return ()
-    from ..floating import CENTROIDAL_COLUMNS, centroidal_columns as compute
+def floating_columns(model, floating: FloatingBase, components: bool) -> tuple:
+    """A floating base's extra output columns: --centroidal's, and the base rows of --components."""
+    from ..analysis.components import base_component_columns
+    from ..floating import CENTROIDAL_COLUMNS, centroidal_columns
     from ..run import ExtraColumns
 
-    return (ExtraColumns(CENTROIDAL_COLUMNS, compute),)
+    out = []
+    if components and model.floating:
+        out.append(base_component_columns())
+    if floating.centroidal:
+        out.append(ExtraColumns(CENTROIDAL_COLUMNS, centroidal_columns))
+    return tuple(out)
 
 
 def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output) -> tuple[dict, dict]:
