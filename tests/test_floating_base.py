@@ -427,3 +427,38 @@ def test_floating_base_on_a_dh_robot_is_refused(sample_data):
     path = sample_data / "puma560.toml"
     assert_one_line_input_error(lambda: floating_model(load_robot(path), path), path,
                                 "--floating-base: expected a URDF robot")
+
+
+@pytest.mark.parametrize("fmt", ["cdr", "json"])
+def test_mcap_output_carries_the_base_wrench(tmp_path, fmt):
+    from mcap.reader import make_reader
+
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    path = tmp_path / "walk.csv"
+    write_floating_csv(path, model, np.arange(200) / 100.0)
+    run_torques(DATA / "solo12.urdf", path, tmp_path / "out.csv", TorqueOptions(), model=model)
+    run_torques(DATA / "solo12.urdf", path, tmp_path / "out.mcap", TorqueOptions(), model=model,
+                writer_options={"format": fmt})
+    columns = read_csv_columns(tmp_path / "out.csv")
+    expected = np.column_stack([columns[f"base/{k}/{a}"] for k in ("force", "moment") for a in "xyz"])
+    got = []
+    with open(tmp_path / "out.mcap", "rb") as handle:
+        if fmt == "cdr":
+            from mcap_ros2.decoder import DecoderFactory
+
+            for _, _, _, m in make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                    topics=["/rnecli/base_wrench"]):
+                assert m.header.frame_id == "base_link"
+                f, n = m.wrench.force, m.wrench.torque
+                got.append([f.x, f.y, f.z, n.x, n.y, n.z])
+        else:
+            import json
+
+            for _, _, message in make_reader(handle).iter_messages(topics=["/rnecli/base_wrench"]):
+                m = json.loads(message.data)
+                assert m["header"]["frame_id"] == "base_link"
+                got.append([m["wrench"]["force"][a] for a in "xyz"] + [m["wrench"]["torque"][a] for a in "xyz"])
+    np.testing.assert_array_equal(np.array(got), expected)

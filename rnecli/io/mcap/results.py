@@ -16,7 +16,8 @@ from typing import Union
 import numpy as np
 
 from ... import __version__
-from ...defaults import MCAP_FORMAT, MCAP_FORMATS, MEASURED_EFFORT_TOPIC, OUTPUT_TOPIC, WRENCH_TOPIC_PREFIX
+from ...defaults import (BASE_WRENCH_TOPIC, MCAP_FORMAT, MCAP_FORMATS, MEASURED_EFFORT_TOPIC, OUTPUT_TOPIC,
+                         WRENCH_TOPIC_PREFIX)
 from ...errors import InputError
 from ..atomic import AtomicOutput
 from ..jointstate import (JOINT_STATE, JOINT_STATE_JSONSCHEMA, JOINT_STATE_MSGDEF, WRENCH_STAMPED,
@@ -57,7 +58,7 @@ class McapResultWriter:
     def __init__(self, path, joint_names, *, quantities=("position", "velocity", "acceleration", "effort"),
                  extra=(), wrenches=False, metadata=None, output_topic: str = OUTPUT_TOPIC,
                  format: str = MCAP_FORMAT, copy_input=None, frames=None, salvage: bool = False,
-                 chunk_bytes: int = 1 << 20, **_ignored):
+                 chunk_bytes: int = 1 << 20, base_frame: str | None = None, **_ignored):
         if format not in MCAP_FORMATS:
             raise ValueError("format must be 'cdr' or 'json'")
         self.path = path
@@ -71,6 +72,8 @@ class McapResultWriter:
         self.salvage = salvage
         self.frames = dict(frames or {})
         self.chunk_bytes = chunk_bytes
+        # A floating base's link: its wrench (chunk["base_force"], ["base_moment"]) goes to BASE_WRENCH_TOPIC.
+        self.base_frame = base_frame
         self._output = AtomicOutput(path)
         self._file: McapFileWriter | None = None
         self._channels: dict[ChannelKey, int] = {}  # channel ids, registered with the first chunk
@@ -100,11 +103,11 @@ class McapResultWriter:
         if self.format == "cdr":
             joint_schema = f.add_schema(JOINT_STATE, "ros2msg", JOINT_STATE_MSGDEF.encode())
             wrench_schema = (f.add_schema(WRENCH_STAMPED, "ros2msg", WRENCH_STAMPED_MSGDEF.encode())
-                             if self.wrenches else 0)
+                             if self.wrenches or self.base_frame else 0)
         else:
             joint_schema = f.add_schema(JOINT_STATE, "jsonschema", json.dumps(JOINT_STATE_JSONSCHEMA).encode())
             wrench_schema = (f.add_schema(WRENCH_STAMPED, "jsonschema", json.dumps(WRENCH_STAMPED_JSONSCHEMA).encode())
-                             if self.wrenches else 0)
+                             if self.wrenches or self.base_frame else 0)
         encoding = self.format
         metadata = {"offered_qos_profiles": ROS2_QOS_PROFILES} if self.format == "cdr" else {}
 
@@ -118,6 +121,8 @@ class McapResultWriter:
         if self.wrenches:
             for joint in self.joint_names:
                 channels[("wrench", joint)] = channel(WRENCH_TOPIC_PREFIX + _topic_part(joint), wrench_schema)
+        if self.base_frame:
+            channels["base_wrench"] = channel(BASE_WRENCH_TOPIC, wrench_schema)
         self._channels = channels
 
     def write(self, chunk) -> None:
@@ -145,6 +150,9 @@ class McapResultWriter:
             for j, joint in enumerate(names):
                 blocks.append((self._channels[("wrench", joint)], wrench(time_ns, self.frames.get(joint, ""),
                                                                          chunk["force"][:, j], chunk["moment"][:, j])))
+        if self.base_frame:
+            blocks.append((self._channels["base_wrench"], wrench(time_ns, self.base_frame, chunk["base_force"],
+                                                                 chunk["base_moment"])))
         records, channel, times, offsets = layout_records(blocks, time_ns, self.rows)
         self._writer.write_records(records, channel, times, offsets)
         self.rows += len(time_ns)
@@ -171,6 +179,10 @@ class McapResultWriter:
                 template, offset = wrench_stamped_template(self.frames.get(joint, ""))
                 fields = [(offset, 6, lambda c, j=j: np.concatenate([c["force"][:, j], c["moment"][:, j]], axis=1))]
                 messages.append((self._channels[("wrench", joint)], template, fields))
+        if self.base_frame:
+            template, offset = wrench_stamped_template(self.base_frame)
+            fields = [(offset, 6, lambda c: np.concatenate([c["base_force"], c["base_moment"]], axis=1))]
+            messages.append((self._channels["base_wrench"], template, fields))
         row, blocks = bytearray(), []
         dtype = {"names": [], "formats": [], "offsets": []}
 
