@@ -246,6 +246,8 @@ class BatchJob:
     read_options: dict = field(default_factory=dict)
     writer_options: dict = field(default_factory=dict)
     analysis: AnalysisOptions = AnalysisOptions()
+    floating_base: bool = False  # --floating-base: the robot's root link is free
+    centroidal: bool = False  # --centroidal: CoM and centroidal momentum columns (floating base)
 
     def output_for(self, input_path: str) -> str:
         return output_path_for(input_path, self.output_dir, self.extension)
@@ -288,15 +290,20 @@ class FileResult:
 _MODEL_CACHE: dict = {}
 
 
-def _model_for(robot: str, params: str | None):
-    """The robot model, loaded once per worker process (keyed by path and modification time)."""
+def _model_for(robot: str, params: str | None, floating: bool = False):
+    """The robot model, loaded once per worker process (keyed by path and modification time);
+    ``floating``: with its root link free (--floating-base), made once too (its kernel compiles once)."""
     from .loaders import load_robot
 
-    key = (robot, params, _mtime(robot), None if params is None else _mtime(params))
+    key = (robot, params, _mtime(robot), None if params is None else _mtime(params), floating)
     model = _MODEL_CACHE.get(key)
     if model is None:
         _MODEL_CACHE.clear()
         model = load_robot(robot, params)
+        if floating:
+            from .floating import floating_model
+
+            model = floating_model(model, robot)
         _MODEL_CACHE[key] = model
     return model
 
@@ -352,11 +359,14 @@ def _run_local(job: BatchJob, input_path: str, output_path: str, *, robot=None, 
 
     robot = robot or job.robot
     params = params if params is not None else job.params
-    model = _model_for(robot, params)
+    model = _model_for(robot, params, job.floating_base)
     # The analysis as `torques` attaches it, so that batch outputs are identical to `torques` outputs.
     extra_series, report = analysis_hooks(model, job.analysis)
+    from .floating import floating_extra_columns
+
+    extra_columns = floating_extra_columns(model, centroidal=job.centroidal, components=job.analysis.components)
     summary = run_torques(robot, input_path, output_path, job.options, params=params, model=model,
-                          extra_series=extra_series, observers=[report],
+                          extra_series=extra_series, observers=[report], extra_columns=extra_columns,
                           read_options=dict(job.read_options.get(Path(str(input_path)).suffix.lower(), {})) or None,
                           writer_options=dict(job.writer_options) or None)
     peaks = [float(v) for v in summary.peak_abs_effort]

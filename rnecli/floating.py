@@ -44,3 +44,17 @@ def centroidal_columns(model: RobotModel, chunk, options) -> dict:
                         t.base_angular_velocity)
     stacked = np.concatenate([values.com, values.linear, values.angular], axis=1)
     return {name: stacked[:, k] for k, name in enumerate(CENTROIDAL_COLUMNS)}
+
+
+def floating_extra_columns(model: RobotModel, *, centroidal: bool, components: bool) -> tuple:
+    """A floating base's extra output columns for ``run_torques(..., extra_columns=...)``: the base
+    rows of the torque components (with ``components``) and the --centroidal columns."""
+    from .analysis.components import base_component_columns
+    from .run import ExtraColumns
+
+    out = []
+    if components and model.floating:
+        out.append(base_component_columns())
+    if centroidal:
+        out.append(ExtraColumns(CENTROIDAL_COLUMNS, centroidal_columns))
+    return tuple(out)

@@ -163,7 +163,8 @@ def bad_input_cases(tmp_path):
     inf_row = rows[7].split(",")
     inf_row[1] = "inf"
     out = tmp_path / "out" / "result.csv"
-    floating = file("floating.urdf", ARM.read_text().replace('type="revolute"', 'type="floating"', 1))
+    # (A floating joint from the root frees the base since issue 12; a planar joint is still rejected.)
+    floating = file("floating.urdf", ARM.read_text().replace('type="revolute"', 'type="planar"', 1))
     first_joint = load_robot(ARM).joint_names[0]
     assert header == "time,position/joint1,position/joint2"
     one_joint = file("one_joint.csv", "time,position/joint1\n" + "\n".join(r.rsplit(",", 1)[0] for r in rows) + "\n")
@@ -195,7 +196,7 @@ def bad_input_cases(tmp_path):
         ("malformed params toml", ["torques", ARM, ARM_TRAJECTORY, "-o", out, "--params",
                                    file("params.toml", "damping = = 1\n")], "params.toml", "malformed TOML"),
         ("floating joint", ["torques", floating, ARM_TRAJECTORY, "-o", out], "floating.urdf",
-         f"joint '{first_joint}': floating joints are not supported yet"),
+         f"joint '{first_joint}': planar joints are not supported yet"),
         ("missing trajectory", ["torques", ARM, folder / "nothing.csv", "-o", out], "nothing.csv", "no such file"),
         ("info on a bad robot", ["info", floating], "floating.urdf", "not supported yet"),
     ]

@@ -462,3 +462,29 @@ def test_mcap_output_carries_the_base_wrench(tmp_path, fmt):
                 assert m["header"]["frame_id"] == "base_link"
                 got.append([m["wrench"]["force"][a] for a in "xyz"] + [m["wrench"]["torque"][a] for a in "xyz"])
     np.testing.assert_array_equal(np.array(got), expected)
+
+
+def test_cli_torques_and_batch_with_a_floating_base(tmp_path):
+    from click.testing import CliRunner
+
+    from rnecli.cli import main
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    log = tmp_path / "logs" / "walk.csv"
+    log.parent.mkdir()
+    write_floating_csv(log, model, np.arange(300) / 100.0)
+    robot = str(DATA / "solo12.urdf")
+    single = tmp_path / "single.csv"
+    result = CliRunner().invoke(main, ["torques", robot, str(log), "-o", str(single), "--floating-base",
+                                       "--centroidal", "-q"], catch_exceptions=False)
+    assert result.exit_code == 0, result.stderr
+    columns = read_csv_columns(single)
+    for name in ("base/force/x", "base/moment/z", "com/x", "momentum/linear/z", "momentum/angular/y"):
+        assert name in columns
+    result = CliRunner().invoke(main, ["batch", robot, str(log.parent), "-d", str(tmp_path / "out"),
+                                       "--floating-base", "--centroidal", "-j", "1", "-q"], catch_exceptions=False)
+    assert result.exit_code == 0, result.stderr
+    assert (tmp_path / "out" / "walk.csv").read_bytes() == single.read_bytes()
+    # --centroidal needs a floating base
+    result = CliRunner().invoke(main, ["torques", robot, str(log), "-o", str(tmp_path / "x.csv"), "--centroidal"])
+    assert result.exit_code == 2 and "--centroidal" in result.stderr

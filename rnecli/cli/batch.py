@@ -8,8 +8,8 @@ import click
 from .. import defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, mcap_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, FloatingBase, McapInput, McapOutput, TorqueModel, analysis_options,
+                      floating_base_options, mcap_options, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -28,6 +28,7 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
 @click.option("--skip-existing", is_flag=True,
               help="Leave out inputs whose result is newer than the input, the robot file and the params file.")
 @torque_model_options()
+@floating_base_options()
 @analysis_options(batch=True)
 @mcap_options(batch=True)
 @quiet_option("Print only failures (and no progress).")
@@ -67,7 +68,8 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     extension = "." + output_format
     if extension not in RESULT_FORMATS:
         raise click.BadParameter(f"this build writes {', '.join(RESULT_FORMATS)} only", param_hint="--output-format")
-    model = batch_lib.load_model(robot, model_options.params)
+    floating = FloatingBase.from_params(ctx)
+    model = floating.model(batch_lib.load_model(robot, model_options.params), robot)  # checked once, up front
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     files = batch_lib.expand_inputs(inputs)
@@ -88,7 +90,8 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
         writer_options["output_topic"] = mcap_out.output_topic
     job = batch_lib.BatchJob(robot=robot, params=model_options.params, options=options, output_dir=output_dir,
                              extension=extension, read_options={".mcap": mcap_read} if mcap_read else {},
-                             writer_options=writer_options, analysis=analysis.settings())
+                             writer_options=writer_options, analysis=analysis.settings(),
+                             floating_base=floating.floating_base, centroidal=floating.centroidal)
     progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
     # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.
     def terminated(signum, frame):

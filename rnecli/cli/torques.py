@@ -77,6 +77,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     """
     import dataclasses
 
+    from ..floating import floating_extra_columns
     from ..loaders import load_robot
     from ..run import retime_path, retimed_options, run_torques
     from ..session import DegreesHint, TorqueAnalysis
@@ -120,7 +121,8 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
                               read_options=read_options, writer_options=writer_options,
-                              extra_columns=floating_columns(model, floating, analysis.components))
+                              extra_columns=floating_extra_columns(model, centroidal=floating.centroidal,
+                                                                   components=analysis.components))
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording
@@ -154,20 +156,6 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
             for violation in report.violations:
                 click.echo(violation_line(violation), err=True)
         ctx.exit(EXIT_LIMIT_EXCEEDED)
-
-
-def floating_columns(model, floating: FloatingBase, components: bool) -> tuple:
-    """A floating base's extra output columns: --centroidal's, and the base rows of --components."""
-    from ..analysis.components import base_component_columns
-    from ..floating import CENTROIDAL_COLUMNS, centroidal_columns
-    from ..run import ExtraColumns
-
-    out = []
-    if components and model.floating:
-        out.append(base_component_columns())
-    if floating.centroidal:
-        out.append(ExtraColumns(CENTROIDAL_COLUMNS, centroidal_columns))
-    return tuple(out)
 
 
 def format_options(mcap_in: McapInput, mcap_out: McapOutput, trajectory, output) -> tuple[dict, dict]:
