@@ -476,11 +476,22 @@ def test_cli_torques_and_batch_with_a_floating_base(tmp_path):
     robot = str(DATA / "solo12.urdf")
     single = tmp_path / "single.csv"
     result = CliRunner().invoke(main, ["torques", robot, str(log), "-o", str(single), "--floating-base",
-                                       "--centroidal", "-q"], catch_exceptions=False)
+                                       "--centroidal", "-q", "--report", str(tmp_path / "r.json")],
+                                catch_exceptions=False)
     assert result.exit_code == 0, result.stderr
+    import json
+
+    import jsonschema
+
+    report = json.loads((tmp_path / "r.json").read_text())
+    jsonschema.validate(report, json.loads((Path(__file__).parents[1] / "rnecli" / "report.schema.json").read_text()))
+    peaks = report["base_wrench"]
     columns = read_csv_columns(single)
     for name in ("base/force/x", "base/moment/z", "com/x", "momentum/linear/z", "momentum/angular/y"):
         assert name in columns
+    assert peaks["frame"] == "base_link"
+    assert peaks["peak_abs_force_N"][2] == np.abs(columns["base/force/z"]).max()
+    assert peaks["peak_moment_time_s"][0] == columns["time"][np.argmax(np.abs(columns["base/moment/x"]))]
     result = CliRunner().invoke(main, ["batch", robot, str(log.parent), "-d", str(tmp_path / "out"),
                                        "--floating-base", "--centroidal", "-j", "1", "-q"], catch_exceptions=False)
     assert result.exit_code == 0, result.stderr

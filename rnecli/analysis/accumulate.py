@@ -86,6 +86,7 @@ class ReportAccumulator:
         self.residual_sum = np.zeros(n)
         self.moments = Moments(n)
         self.has_measured: bool | None = None  # decided by the first chunk
+        self.base_peak = Peak(6) if model.floating else None  # |base force|, |base moment| per axis
         self.report: Report | None = None
 
     def on_chunk(self, chunk) -> None:
@@ -129,6 +130,9 @@ class ReportAccumulator:
         stacked[:, 3 * n:] = above | below
         self.integrals.update(t, stacked)
 
+        result = chunk.result
+        if self.base_peak is not None and result.base_force is not None and result.base_moment is not None:
+            self.base_peak.update(np.abs(np.concatenate([result.base_force, result.base_moment], axis=1)), t)
         if self.has_measured and traj.effort is not None:
             residual = traj.effort - tau
             self.residual_peak.update(np.abs(residual), t)
@@ -212,4 +216,11 @@ class ReportAccumulator:
             mass_moved_kg=float(self.model.mass.sum()), effort_margin=self.effort_margin,
             velocity_margin=self.velocity_margin, joints=joints, violations=violations, residuals=residuals,
             elapsed_s=getattr(summary, "elapsed", None))
+        if self.base_peak is not None:
+            value, time = self.base_peak.value, self.base_peak.time
+            self.report.base_wrench = {"frame": self.model.base_link,
+                                       "peak_abs_force_N": [float(v) for v in value[:3]],
+                                       "peak_force_time_s": [float(v) for v in time[:3]],
+                                       "peak_abs_moment_Nm": [float(v) for v in value[3:]],
+                                       "peak_moment_time_s": [float(v) for v in time[3:]]}
         return self.report

@@ -132,6 +132,8 @@ class Report:
     residuals: list[ResidualReport] | None = None
     friction_fit: list[FrictionFitResult] | None = None
     elapsed_s: float | None = None
+    #: a floating base's wrench peaks (see the schema's ``base_wrench``), None for a fixed base
+    base_wrench: dict | None = None
 
     @property
     def passed(self) -> bool:
@@ -163,6 +165,8 @@ class Report:
         out["violations"] = body["violations"]
         out["residuals"] = body["residuals"]
         out["friction_fit"] = body["friction_fit"]
+        if self.base_wrench is not None:
+            out["base_wrench"] = body["base_wrench"]
         return clean(out)
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -205,9 +209,20 @@ class Report:
         return header, [[r.name, _g(r.rms), _g(r.mean), _g(r.peak_abs), _g(r.peak_time_s),
                          "-" if r.correlation is None else f"{r.correlation:.6f}"] for r in self.residuals]
 
+    def _base_line(self) -> str:
+        b = self.base_wrench or {}
+
+        def peaks(values, times, unit):
+            return ", ".join(f"{axis} {_g(v)} {unit} at {_g(t)} s" for axis, v, t in zip("xyz", values, times))
+        force = peaks(b["peak_abs_force_N"], b["peak_force_time_s"], "N")
+        moment = peaks(b["peak_abs_moment_Nm"], b["peak_moment_time_s"], "N·m")
+        return f"base wrench peaks ({b.get('frame', '')} frame): |force| {force}; |moment| {moment}"
+
     def format_text(self) -> str:
         header, rows = self._rows()
         lines = [self._run_line(), *_text_table(header, rows), *self._violation_lines()]
+        if self.base_wrench is not None:
+            lines.append(self._base_line())
         if self.residuals:
             lines.append("residuals (measured − computed effort):")
             lines += _text_table(*self._residual_rows())
@@ -220,6 +235,8 @@ class Report:
         header, rows = self._rows()
         lines = [self._run_line(), "", *_markdown_table(header, rows), ""]
         lines += [f"- {line.strip()}" if k else line for k, line in enumerate(self._violation_lines())]
+        if self.base_wrench is not None:
+            lines += ["", self._base_line()]
         if self.residuals:
             lines += ["", "Residuals (measured − computed effort):", "", *_markdown_table(*self._residual_rows())]
         if self.friction_fit:
