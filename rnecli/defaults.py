@@ -25,6 +25,7 @@ REORDER_WINDOW = 1.0  # s of log time within which out-of-order messages are sor
 OUTPUT_TOPIC = "/rnecli/joint_states"
 MEASURED_EFFORT_TOPIC = "/rnecli/measured_effort"
 WRENCH_TOPIC_PREFIX = "/rnecli/wrench/"
+SYNC_TOLERANCE = 0.05  # s: the longest gap between two base/wrench messages a joint sample is interpolated in
 BASE_WRENCH_TOPIC = "/rnecli/base_wrench"  # a floating base's wrench (WrenchStamped, frame id = the base link)
 MCAP_FORMATS = ("cdr", "json")
 MCAP_FORMAT = "cdr"

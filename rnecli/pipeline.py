@@ -146,9 +146,11 @@ def check_floating_input(model: RobotModel, chunk: Trajectory) -> None:
     if model.floating and (chunk.base_orientation is None or chunk.base_position is None):
         raise InputError(chunk.source, "base", "the robot has a floating base: expected its pose, columns "
                          "base/position/x|y|z and base/orientation/x|y|z|w (or an MCAP base topic)")
+    sources = chunk.metadata.get("load_sources", {})
     for link in chunk.loads:
         if link not in model.frames:
-            raise InputError(chunk.source, f"column 'wrench/{link}/force/x'", "names no link or fixed frame of the "
+            where = sources.get(link, f"column 'wrench/{link}/force/x'")  # a CSV column, or an MCAP topic
+            raise InputError(chunk.source, where, "names no link or fixed frame of the "
                              f"model (links: {', '.join(model.frames)})")
 
 

@@ -199,6 +199,9 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     read_stats = first.metadata.get("read_stats")
     if read_stats is not None:
         summary.warnings.extend(read_stats.warnings())
+    auxiliary_stats = first.metadata.get("auxiliary_stats")  # MCAP base/wrench topics: samples dropped
+    if auxiliary_stats is not None:
+        summary.warnings.extend(auxiliary_stats.warnings())
     summary.warnings.extend(f"--default-position {name}: the trajectory has joint '{name}' too; it was held at "
                             f"{options.default_position[name]:g} as asked, the file's values were not used"
                             for name in shadowed)

@@ -499,3 +499,188 @@ def test_cli_torques_and_batch_with_a_floating_base(tmp_path):
     # --centroidal needs a floating base
     result = CliRunner().invoke(main, ["torques", robot, str(log), "-o", str(tmp_path / "x.csv"), "--centroidal"])
     assert result.exit_code == 2 and "--centroidal" in result.stderr
+
+
+# ----- MCAP: the base from Odometry, loads from WrenchStamped topics -------------------------------
+
+_SEP = "=" * 80
+_ODOMETRY_MSGDEF = f"""std_msgs/Header header
+string child_frame_id
+geometry_msgs/PoseWithCovariance pose
+geometry_msgs/TwistWithCovariance twist
+{_SEP}
+MSG: geometry_msgs/PoseWithCovariance
+geometry_msgs/Pose pose
+float64[36] covariance
+{_SEP}
+MSG: geometry_msgs/Pose
+geometry_msgs/Point position
+geometry_msgs/Quaternion orientation
+{_SEP}
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+{_SEP}
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+{_SEP}
+MSG: geometry_msgs/TwistWithCovariance
+geometry_msgs/Twist twist
+float64[36] covariance
+{_SEP}
+MSG: geometry_msgs/Twist
+geometry_msgs/Vector3 linear
+geometry_msgs/Vector3 angular
+{_SEP}
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+{_SEP}
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+{_SEP}
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
+
+def _header(ns, frame=""):
+    return {"stamp": {"sec": int(ns // 1_000_000_000), "nanosec": int(ns % 1_000_000_000)}, "frame_id": frame}
+
+
+def write_floating_bag(path, model, t0_ns=1_700_000_000_000_000_000, seconds=2.0, feet=("FL_FOOT", "HR_FOOT"),
+                       foot_frames=None, odom_from=0.0):
+    """/joint_states at 100 Hz, /odom at 200 Hz, two foot sensors at 500 Hz and 1 kHz (sensor convention).
+    Returns the functions of time used, for the equivalent CSV."""
+    from mcap_ros2.writer import Writer
+
+    from rnecli.io.jointstate import JOINT_STATE_MSGDEF, WRENCH_STAMPED_MSGDEF
+
+    names = model.independent_names
+    k = np.arange(1, len(names) + 1)
+
+    def joints(t):
+        return 0.4 * np.sin(np.outer(t, 0.7 + 0.1 * k) + k)
+
+    def odom(t):
+        quat, w, _, p, p_d, _ = analytic_base(t)
+        from rnecli.rotations import rotate_back
+        return p, quat, rotate_back(quat, p_d), w
+
+    def sensor(t, j):
+        return np.column_stack([np.sin((j + 1) * t + c) * s for c, s in zip(range(6), (5, 5, 30, 1, 1, 1))])
+    foot_frames = foot_frames or feet
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        js = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE_MSGDEF)
+        od = writer.register_msgdef("nav_msgs/msg/Odometry", _ODOMETRY_MSGDEF)
+        ws = writer.register_msgdef("geometry_msgs/msg/WrenchStamped", WRENCH_STAMPED_MSGDEF)
+        events = []
+        for rate, kind in ((100, "joints"), (200, "odom"), (500, 0), (1000, 1)):
+            n = int(seconds * rate) + 1
+            step = 1_000_000_000 // rate
+            for i in range(n):
+                events.append((t0_ns + i * step, kind))
+        events.sort(key=lambda e: (e[0], str(e[1])))
+        for ns, kind in events:
+            t = np.array([(ns - t0_ns) / 1e9])
+            if kind == "joints":
+                writer.write_message("/joint_states", js, {"header": _header(ns), "name": list(names),
+                                                           "position": joints(t)[0].tolist(), "velocity": [],
+                                                           "effort": []}, log_time=ns, publish_time=ns)
+            elif kind == "odom":
+                if t[0] < odom_from:
+                    continue
+                p, quat, v, w = (a[0] for a in odom(t))
+                msg = {"header": _header(ns, "odom"), "child_frame_id": "base_link",
+                       "pose": {"pose": {"position": dict(zip("xyz", p)), "orientation": dict(zip("xyzw", quat))},
+                                "covariance": [0.0] * 36},
+                       "twist": {"twist": {"linear": dict(zip("xyz", v)), "angular": dict(zip("xyz", w))},
+                                 "covariance": [0.0] * 36}}
+                writer.write_message("/odom", od, msg, log_time=ns, publish_time=ns)
+            else:
+                f = sensor(t, kind)[0]
+                msg = {"header": _header(ns, foot_frames[kind]),
+                       "wrench": {"force": dict(zip("xyz", f[:3])), "torque": dict(zip("xyz", f[3:]))}}
+                writer.write_message(f"/ft/{feet[kind]}", ws, msg, log_time=ns, publish_time=ns)
+        writer.finish()
+    return joints, odom, sensor
+
+
+def test_mcap_base_and_foot_sensors_equal_the_equivalent_csv(tmp_path):
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    bag = tmp_path / "walk.mcap"
+    joints, odom, sensor = write_floating_bag(bag, model)
+    feet = ("FL_FOOT", "HR_FOOT")
+    t = np.arange(201) / 100.0  # the joint samples' times (all other topics have messages at them too)
+    columns = {"time": t}
+    for j, name in enumerate(model.independent_names):
+        columns[f"position/{name}"] = joints(t)[:, j]
+    for field, values in zip(("position", "orientation", "linear_velocity", "angular_velocity"), odom(t)):
+        for axis, column in zip("xyzw", values.T):
+            columns[f"base/{field}/{axis}"] = column
+    for j, foot in enumerate(feet):
+        values = -sensor(t, j)  # a sensor's wrench is applied to the foot: the load is its opposite
+        for k6, name in enumerate([f"force/{a}" for a in "xyz"] + [f"moment/{a}" for a in "xyz"]):
+            columns[f"wrench/{foot}/{name}"] = values[:, k6]
+    csv_path = tmp_path / "walk.csv"
+    data = np.column_stack(list(columns.values()))
+    csv_path.write_text(",".join(columns) + "\n" + "\n".join(",".join(repr(float(x)) for x in row)
+                                                              for row in data) + "\n")
+    run_torques(DATA / "solo12.urdf", csv_path, tmp_path / "from_csv.csv", TorqueOptions(), model=model)
+    for chunk_rows in (65536, 37):
+        summary = run_torques(DATA / "solo12.urdf", bag, tmp_path / "from_mcap.csv", TorqueOptions(), model=model,
+                              read_options={"base_topic": "/odom", "wrench_topics": ("/ft/FL_FOOT", "/ft/HR_FOOT"),
+                                            "chunk_rows": chunk_rows})
+        assert summary.samples == 201 and not summary.warnings
+        a, b = read_csv_columns(tmp_path / "from_csv.csv"), read_csv_columns(tmp_path / "from_mcap.csv")
+        for name in a:
+            if name.startswith(("effort/", "base/")):
+                np.testing.assert_array_equal(b[name], a[name], err_msg=name)
+
+
+def test_mcap_wrench_topic_frame_not_in_the_model_and_gaps(tmp_path):
+    from conftest import assert_one_line_input_error
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    bag = tmp_path / "walk.mcap"
+    write_floating_bag(bag, model, foot_frames=("FL_FOOT", "no_such_frame"), seconds=0.5)
+    out = tmp_path / "o.csv"
+
+    def run(**read):
+        return lambda: run_torques(DATA / "solo12.urdf", bag, out, TorqueOptions(), model=model,
+                                   read_options={"base_topic": "/odom", **read})
+    assert_one_line_input_error(run(wrench_topics=("/ft/HR_FOOT",)), bag,
+                                "topic /ft/HR_FOOT (header.frame_id 'no_such_frame'): names no link")
+    assert not out.exists()
+    assert_one_line_input_error(run(wrench_topics=("/joint_states",)), bag,
+                                "topic /joint_states: carries sensor_msgs/msg/JointState")
+    # A tolerance below the odometry's 5 ms period: the joint samples between its messages are
+    # dropped and counted; those on its stamps (every one, here) are kept.
+    summary = run(tolerance=0.001)()
+    assert summary.samples == 51 and not summary.warnings
+
+
+def test_mcap_joint_samples_outside_the_base_topic_are_dropped_and_counted(tmp_path):
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    bag = tmp_path / "late.mcap"
+    write_floating_bag(bag, model, seconds=0.5, odom_from=0.1)
+    summary = run_torques(DATA / "solo12.urdf", bag, tmp_path / "o.csv", TorqueOptions(), model=model,
+                          read_options={"base_topic": "/odom", "wrench_topics": ("/ft/FL_FOOT",)})
+    assert summary.samples == 41  # 0.10 … 0.50 s
+    assert summary.warnings == ["dropped 10 joint sample(s) outside or in a gap (> tolerance) of topic /odom"]

@@ -76,6 +76,11 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     # MCAP reader options go to the .mcap inputs only (a batch may mix formats); only those given,
     # so the reader's own defaults stay the defaults.
     mcap_read = mcap_in.reader_options(changed_only=True)
+    # A floating base's and the loads' MCAP topics (an error when no input is an MCAP file).
+    has_mcap = any(f.lower().endswith(".mcap") for f in files)
+    auxiliary = floating.reader_options("inputs.mcap" if has_mcap else "inputs.csv")
+    if any(auxiliary.get(key) for key in ("base_topic", "wrench_topics", "exerted_topics")):
+        mcap_read.update(auxiliary)
     if mcap_read and not any(f.lower().endswith(".mcap") for f in files):
         raise click.UsageError("--topic, --time-source, --salvage and --reorder-window apply to .mcap inputs, "
                                "and there are none")

@@ -511,7 +511,27 @@ class FloatingBase(OptionGroup):
 
     floating_base: bool = False
     centroidal: bool = False
+    base_topic: str | None = None
+    wrench_topics: tuple[str, ...] = ()
+    exerted_topics: tuple[str, ...] = ()
+    sync_tolerance: float = defaults.SYNC_TOLERANCE
     changed: tuple[str, ...] = ()
+
+    MCAP_FIELDS = ("base_topic", "wrench_topics", "exerted_topics", "sync_tolerance")
+
+    def reader_options(self, trajectory) -> dict:
+        """The MCAP reader's options for the base and wrench topics (a usage error on a CSV trajectory,
+        where they would be silently ignored)."""
+        given = [name for name in self.MCAP_FIELDS if name in self.changed]
+        if not str(trajectory).lower().endswith(".mcap"):
+            if given:
+                raise click.BadParameter("only applies to .mcap trajectories (a CSV gives base/… and "
+                                         "wrench/… columns)", param_hint=flag(given[0]))
+            return {}
+        if self.base_topic and not self.floating_base:
+            raise click.BadParameter("needs --floating-base", param_hint="--base-topic")
+        return {"base_topic": self.base_topic, "wrench_topics": self.wrench_topics,
+                "exerted_topics": self.exerted_topics, "tolerance": self.sync_tolerance}
 
     def model(self, model: RobotModel, robot) -> RobotModel:
         """``model`` with its base free when asked (a URDF floating joint frees it anyway)."""
@@ -542,5 +562,21 @@ def floating_base_options() -> Decorator:
                      help="With a floating base: also write com/x|y|z (m) and the centroidal momentum "
                           "momentum/linear/x|y|z (kg·m/s) and momentum/angular/x|y|z (kg·m²/s, about the CoM), "
                           "world frame."),
+        click.option("--base-topic", metavar="TOPIC",
+                     help="MCAP input with --floating-base: the base's motion from this nav_msgs/msg/Odometry "
+                          "topic (pose of child_frame_id in header.frame_id = the world; twist in the child "
+                          "frame), interpolated at the joint samples' stamps."),
+        click.option("--wrench-topic", "wrench_topics", multiple=True, metavar="TOPIC",
+                     help="MCAP input: a geometry_msgs/msg/WrenchStamped force/torque sensor topic; "
+                          "header.frame_id names a link or fixed frame of the model. A sensor publishes the "
+                          "wrench the environment applies to it (ROS convention), the opposite of --wrench: "
+                          "it is negated. Repeatable; interpolated at the joint samples' stamps."),
+        click.option("--wrench-topic-exerted", "exerted_topics", multiple=True, metavar="TOPIC",
+                     help="As --wrench-topic, for a driver that publishes what the link exerts on its "
+                          "environment (the --wrench convention): not negated. Repeatable."),
+        click.option("--sync-tolerance", type=click.FloatRange(min=0), default=defaults.SYNC_TOLERANCE,
+                     show_default=True, metavar="SECONDS",
+                     help="MCAP base/wrench topics: a joint sample between two messages further apart than "
+                          "this, or outside a topic's time range, is dropped (and counted in a warning)."),
     )
 

@@ -94,6 +94,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
+    read_options.update(floating.reader_options(trajectory))
     options = dataclasses.replace(options, threads=performance.threads)
     read_options.setdefault("chunk_rows", performance.chunk_size)
     if output == "-" or output.lower().endswith(".csv"):

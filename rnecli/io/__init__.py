@@ -34,6 +34,10 @@ def result_format(path) -> str:
     return suffix
 
 
+#: MCAP reader options naming other topics: a floating base's Odometry, WrenchStamped loads.
+AUXILIARY_OPTIONS = ("base_topic", "wrench_topics", "exerted_topics", "tolerance")
+
+
 def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None, hold=(), **options
                            ) -> Iterator[Trajectory]:
     """The trajectory in ``path`` as consecutive chunks (format by extension).
@@ -46,7 +50,14 @@ def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None,
         raise InputError(str(path), None, "no such file")
     if trajectory_format(path) == ".mcap":
         from .mcap import read_mcap_chunks
-        return read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
+        # A floating base and measured loads from other topics (rnecli.io.mcap.auxiliary), if asked.
+        auxiliary = {key: options.pop(key) for key in AUXILIARY_OPTIONS if key in options}
+        chunks = read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
+        if any(auxiliary.get(key) for key in AUXILIARY_OPTIONS[:3]):
+            from .mcap.auxiliary import attach_topics
+            return attach_topics(chunks, path, **auxiliary)
+        return chunks
+    options = {key: value for key, value in options.items() if key not in AUXILIARY_OPTIONS}
     from .csv import read_csv_chunks
     return read_csv_chunks(path, require_time=require_time, joint_names=joint_names, **options)
 
