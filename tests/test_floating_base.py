@@ -684,3 +684,104 @@ def test_mcap_joint_samples_outside_the_base_topic_are_dropped_and_counted(tmp_p
                           read_options={"base_topic": "/odom", "wrench_topics": ("/ft/FL_FOOT",)})
     assert summary.samples == 41  # 0.10 … 0.50 s
     assert summary.warnings == ["dropped 10 joint sample(s) outside or in a gap (> tolerance) of topic /odom"]
+
+
+_TF_MSGDEF = f"""geometry_msgs/TransformStamped[] transforms
+{_SEP}
+MSG: geometry_msgs/TransformStamped
+std_msgs/Header header
+string child_frame_id
+geometry_msgs/Transform transform
+{_SEP}
+MSG: geometry_msgs/Transform
+geometry_msgs/Vector3 translation
+geometry_msgs/Quaternion rotation
+{_SEP}
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+{_SEP}
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+{_SEP}
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+{_SEP}
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
+
+def test_mcap_base_from_tf_chains(tmp_path):
+    """/tf_static map → odom (constant) and /tf odom → base_link at 200 Hz (plus an unrelated edge):
+    the base pose in map is the two composed; the same torques as the CSV of that pose."""
+    from mcap_ros2.writer import Writer
+
+    from rnecli.io.jointstate import JOINT_STATE_MSGDEF
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.rotations import rotate
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    names = model.independent_names
+    k = np.arange(1, len(names) + 1)
+    t0 = 1_600_000_000_000_000_000
+    static_q = np.array([[0.0, 0.0, np.sin(0.3), np.cos(0.3)]])
+    static_t = np.array([[1.0, -2.0, 0.1]])
+
+    def tf(ns, parent, child, p, q):
+        return {"header": _header(ns, parent), "child_frame_id": child,
+                "transform": {"translation": dict(zip("xyz", p)), "rotation": dict(zip("xyzw", q))}}
+    bag = tmp_path / "tf.mcap"
+    with open(bag, "wb") as handle:
+        writer = Writer(handle)
+        js = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE_MSGDEF)
+        tfs = writer.register_msgdef("tf2_msgs/msg/TFMessage", _TF_MSGDEF)
+        writer.write_message("/tf_static", tfs, {"transforms": [tf(t0, "map", "odom", static_t[0], static_q[0])]},
+                             log_time=t0, publish_time=t0)
+        for i in range(201):
+            ns = t0 + i * 5_000_000
+            t = np.array([i * 0.005])
+            quat, _, _, p, _, _ = analytic_base(t)
+            msg = {"transforms": [tf(ns, "odom", "base_link", p[0], quat[0]),
+                                  tf(ns, "base_link", "camera", [0.1, 0, 0], [0, 0, 0, 1.0])]}
+            writer.write_message("/tf", tfs, msg, log_time=ns, publish_time=ns)
+            if i % 2 == 0:
+                writer.write_message("/joint_states", js, {
+                    "header": _header(ns), "name": list(names), "position": (0.4 * np.sin(0.7 * t[0] + k)).tolist(),
+                    "velocity": [], "effort": []}, log_time=ns, publish_time=ns)
+        writer.finish()
+    t = np.arange(101) / 100.0
+    quat, _, _, p, _, _ = analytic_base(t)
+    world_p = static_t + rotate(np.repeat(static_q, t.size, 0), p)
+    world_q = multiply(np.repeat(static_q, t.size, 0), quat)
+    columns = {"time": t, **{f"position/{n}": 0.4 * np.sin(0.7 * t + kk) for n, kk in zip(names, k)},
+               **{f"base/position/{a}": world_p[:, j] for j, a in enumerate("xyz")},
+               **{f"base/orientation/{a}": world_q[:, j] for j, a in enumerate("xyzw")}}
+    csv_path = tmp_path / "tf.csv"
+    data = np.column_stack(list(columns.values()))
+    csv_path.write_text(",".join(columns) + "\n" + "\n".join(",".join(repr(float(x)) for x in row)
+                                                              for row in data) + "\n")
+    run_torques(DATA / "solo12.urdf", csv_path, tmp_path / "a.csv", TorqueOptions(), model=model)
+    for world in (None, "map"):
+        run_torques(DATA / "solo12.urdf", bag, tmp_path / "b.csv", TorqueOptions(), model=model,
+                    read_options={"base_frame": "base_link", "world_frame": world, "chunk_rows": 17})
+        a, b = read_csv_columns(tmp_path / "a.csv"), read_csv_columns(tmp_path / "b.csv")
+        for name in a:
+            if name.startswith(("effort/", "base/")):
+                np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-9 * (1 + np.abs(a[name]).max()),
+                                           err_msg=name)
+    # a world frame that no chain of transforms reaches: one clear line, nothing written
+    from conftest import assert_one_line_input_error
+
+    out = tmp_path / "c.csv"
+    assert_one_line_input_error(lambda: run_torques(DATA / "solo12.urdf", bag, out, TorqueOptions(), model=model,
+                                                    read_options={"base_frame": "base_link", "world_frame": "earth"}),
+                                bag, "--base-frame base_link: no chain of /tf transforms from 'earth' to it")
+    assert not out.exists()

@@ -79,7 +79,7 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     # A floating base's and the loads' MCAP topics (an error when no input is an MCAP file).
     has_mcap = any(f.lower().endswith(".mcap") for f in files)
     auxiliary = floating.reader_options("inputs.mcap" if has_mcap else "inputs.csv")
-    if any(auxiliary.get(key) for key in ("base_topic", "wrench_topics", "exerted_topics")):
+    if any(auxiliary.get(key) for key in ("base_topic", "base_frame", "wrench_topics", "exerted_topics")):
         mcap_read.update(auxiliary)
     if mcap_read and not any(f.lower().endswith(".mcap") for f in files):
         raise click.UsageError("--topic, --time-source, --salvage and --reorder-window apply to .mcap inputs, "

@@ -515,9 +515,11 @@ class FloatingBase(OptionGroup):
     wrench_topics: tuple[str, ...] = ()
     exerted_topics: tuple[str, ...] = ()
     sync_tolerance: float = defaults.SYNC_TOLERANCE
+    base_frame: str | None = None
+    world_frame: str | None = None
     changed: tuple[str, ...] = ()
 
-    MCAP_FIELDS = ("base_topic", "wrench_topics", "exerted_topics", "sync_tolerance")
+    MCAP_FIELDS = ("base_topic", "base_frame", "world_frame", "wrench_topics", "exerted_topics", "sync_tolerance")
 
     def reader_options(self, trajectory) -> dict:
         """The MCAP reader's options for the base and wrench topics (a usage error on a CSV trajectory,
@@ -528,10 +530,17 @@ class FloatingBase(OptionGroup):
                 raise click.BadParameter("only applies to .mcap trajectories (a CSV gives base/… and "
                                          "wrench/… columns)", param_hint=flag(given[0]))
             return {}
-        if self.base_topic and not self.floating_base:
-            raise click.BadParameter("needs --floating-base", param_hint="--base-topic")
-        return {"base_topic": self.base_topic, "wrench_topics": self.wrench_topics,
-                "exerted_topics": self.exerted_topics, "tolerance": self.sync_tolerance}
+        for name in ("base_topic", "base_frame"):
+            if getattr(self, name) and not self.floating_base:
+                raise click.BadParameter("needs --floating-base", param_hint=flag(name))
+        if self.base_topic and self.base_frame:
+            raise click.BadParameter("give the base's motion once: --base-topic (Odometry) or --base-frame (/tf)",
+                                     param_hint="--base-frame")
+        if self.world_frame and not self.base_frame:
+            raise click.BadParameter("applies with --base-frame", param_hint="--world-frame")
+        return {"base_topic": self.base_topic, "base_frame": self.base_frame, "world_frame": self.world_frame,
+                "wrench_topics": self.wrench_topics, "exerted_topics": self.exerted_topics,
+                "tolerance": self.sync_tolerance}
 
     def model(self, model: RobotModel, robot) -> RobotModel:
         """``model`` with its base free when asked (a URDF floating joint frees it anyway)."""
@@ -566,6 +575,12 @@ def floating_base_options() -> Decorator:
                      help="MCAP input with --floating-base: the base's motion from this nav_msgs/msg/Odometry "
                           "topic (pose of child_frame_id in header.frame_id = the world; twist in the child "
                           "frame), interpolated at the joint samples' stamps."),
+        click.option("--base-frame", metavar="FRAME",
+                     help="MCAP input with --floating-base: the base's pose is that of FRAME in the /tf "
+                          "(and /tf_static) transforms, chains of transforms composed; its rates are derived."),
+        click.option("--world-frame", metavar="FRAME",
+                     help="With --base-frame: the fixed frame the base's pose is taken in [default: the topmost "
+                          "frame above the base]."),
         click.option("--wrench-topic", "wrench_topics", multiple=True, metavar="TOPIC",
                      help="MCAP input: a geometry_msgs/msg/WrenchStamped force/torque sensor topic; "
                           "header.frame_id names a link or fixed frame of the model. A sensor publishes the "

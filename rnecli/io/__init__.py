@@ -35,7 +35,7 @@ def result_format(path) -> str:
 
 
 #: MCAP reader options naming other topics: a floating base's Odometry, WrenchStamped loads.
-AUXILIARY_OPTIONS = ("base_topic", "wrench_topics", "exerted_topics", "tolerance")
+AUXILIARY_OPTIONS = ("base_topic", "wrench_topics", "exerted_topics", "base_frame", "world_frame", "tolerance")
 
 
 def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None, hold=(), **options
@@ -53,7 +53,7 @@ def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None,
         # A floating base and measured loads from other topics (rnecli.io.mcap.auxiliary), if asked.
         auxiliary = {key: options.pop(key) for key in AUXILIARY_OPTIONS if key in options}
         chunks = read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
-        if any(auxiliary.get(key) for key in AUXILIARY_OPTIONS[:3]):
+        if any(auxiliary.get(key) for key in AUXILIARY_OPTIONS[:4]):
             from .mcap.auxiliary import attach_topics
             return attach_topics(chunks, path, **auxiliary)
         return chunks

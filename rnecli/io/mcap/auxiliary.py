@@ -4,6 +4,9 @@ joint samples by time stamp.
 * ``nav_msgs/msg/Odometry`` (``base_topic``): the pose of ``child_frame_id`` (the base) in
   ``header.frame_id`` (the world) → ``base/position`` and ``base/orientation``; the twist, in the
   child frame as the message defines it → ``base/linear_velocity`` and ``base/angular_velocity``.
+* or ``tf2_msgs/msg/TFMessage`` on ``/tf`` (and ``/tf_static``) (``base_frame``): the pose of that
+  frame in ``world_frame`` (default: the topmost frame above it), the chain of transforms between
+  them composed; the rates are then derived like any position series.
 * ``geometry_msgs/msg/WrenchStamped`` (``wrench_topics``): ``header.frame_id`` names a link or fixed
   frame of the model. A force/torque sensor publishes the wrench the environment applies to that
   frame (the ROS convention), the opposite of rnecli's load convention (what the link exerts on its
@@ -154,6 +157,123 @@ def _slerp(quaternions, k, u):
     return normalised(out)[0]  # as the CSV reader normalises a logged quaternion: the same numbers
 
 
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+class _TfTree:
+    """The transforms of ``/tf`` (and ``/tf_static``, constant) as one time series per edge
+    (child frame → its parent), read on demand like :class:`_Topic`; the base's pose in the world is
+    the chain of edges from ``base_frame`` up to ``world_frame`` (default: the topmost frame above it),
+    composed."""
+
+    def __init__(self, path: str, base_frame: str, world_frame: str | None):
+        self.path, self.base_frame, self.world_frame = path, base_frame, world_frame
+        self.topic = "/tf"
+        self.source = McapSource(path)
+        from mcap_ros2.decoder import DecoderFactory
+
+        factory = DecoderFactory()
+        self.decoders: dict = {}
+        self.static: set = set()
+        for channel in self.source.channels.values():
+            if channel.topic not in ("/tf", "/tf_static"):
+                continue
+            schema = self.source.schemas.get(channel.schema_id) if channel.schema_id else None
+            if schema is None or schema.name != TF_MESSAGE or channel.message_encoding != "cdr":
+                raise InputError(path, f"topic {channel.topic}", f"expected {TF_MESSAGE} (CDR)")
+            self.decoders[channel.id] = factory.decoder_for("cdr", schema)
+            if channel.topic == "/tf_static":
+                self.static.add(channel.id)
+        if not self.decoders:
+            raise InputError(path, "--base-frame", "the file has no /tf topic")
+        self.batches = self.source.batches(list(self.decoders))
+        self.parent: dict[str, str] = {}
+        self.edges: dict[str, list] = {}  # child → [times (N,), values (N, 7): translation, quaternion]
+        self.constant: set = set()  # edges from /tf_static
+        self.exhausted = False
+
+    def _pull(self) -> None:
+        batch = next(self.batches, None)
+        if batch is None:
+            self.exhausted = True
+            return
+        new: dict[str, tuple[list, list]] = {}
+        for k in range(len(batch)):
+            data = batch.buffer[batch.offsets[k]:batch.offsets[k] + batch.lengths[k]].tobytes()
+            channel = int(batch.channel_id[k])
+            for transform in self.decoders[channel](data).transforms:
+                child, parent = transform.child_frame_id, transform.header.frame_id
+                if self.parent.setdefault(child, parent) != parent:
+                    raise InputError(self.path, f"topic /tf, frame '{child}'", f"has two parents "
+                                     f"('{self.parent[child]}' and '{parent}'): not a tree")
+                if channel in self.static:
+                    self.constant.add(child)
+                t, r = transform.transform.translation, transform.transform.rotation
+                times, rows = new.setdefault(child, ([], []))
+                times.append(_stamp(transform.header, int(batch.log_time[k])))
+                rows.append([t.x, t.y, t.z, r.x, r.y, r.z, r.w])
+        for child, (times, rows) in new.items():
+            old_times, old_values = self.edges.get(child, (np.zeros(0, np.int64), np.zeros((0, 7))))
+            all_times = np.concatenate([old_times, np.array(times, np.int64)])
+            order = np.argsort(all_times, kind="stable")
+            self.edges[child] = [all_times[order], np.concatenate([old_values, np.array(rows, float)])[order]]
+
+    def chain(self) -> list[str] | None:
+        """The children of the edges from the base up to the world frame (without one: as far up as
+        the transforms read so far go), or None while there is none."""
+        out: list[str] = []
+        frame = self.base_frame
+        while frame != self.world_frame and frame in self.parent:
+            out.append(frame)
+            frame = self.parent[frame]
+            if len(out) > len(self.parent):
+                raise InputError(self.path, "topic /tf", "the transforms form a cycle")
+        if not out or (self.world_frame is not None and frame != self.world_frame):
+            return None
+        return out
+
+    def covering(self, last: int) -> list[str]:
+        """The chain, with the transforms read on until every moving edge of it has one at or after ``last``."""
+        while True:
+            chain = self.chain()
+            if chain is not None and all(c in self.constant or self.edges[c][0][-1] >= last for c in chain):
+                return chain
+            if self.exhausted:
+                if chain is None:
+                    want = f"'{self.world_frame}'" if self.world_frame else "a parent frame"
+                    raise InputError(self.path, f"--base-frame {self.base_frame}",
+                                     f"no chain of /tf transforms from {want} to it (frames: "
+                                     f"{', '.join(sorted(set(self.parent) | set(self.parent.values()))) or 'none'})")
+                return chain
+            self._pull()
+
+    def pose(self, at: np.ndarray, tolerance_ns: int):
+        """The base's world position (T, 3), orientation (T, 4) and which samples are usable."""
+        from ...rotations import multiply, rotate
+
+        chain = self.covering(int(at[-1]))
+        position, orientation = np.zeros((at.size, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (at.size, 1))
+        usable = np.ones(at.size, bool)
+        for child in chain:  # base first: pose_in_parent ∘ (what is composed so far)
+            times, values = self.edges[child]
+            if child in self.constant:
+                k, u, ok = np.full(at.size, times.size - 1), np.zeros(at.size), np.ones(at.size, bool)
+            else:
+                k, u, ok = _bracket(times, at, tolerance_ns)
+            usable &= ok
+            t, q = _lerp(values[:, 0:3], k, u), _slerp(values[:, 3:7], k, u)
+            position = t + rotate(q, position)
+            orientation = multiply(q, orientation)
+        return position, orientation, usable
+
+    def release_before(self, first: int) -> None:
+        for child, (times, values) in self.edges.items():
+            if child in self.constant:
+                continue
+            keep = max(0, int(np.searchsorted(times, first, side="right")) - 1)
+            self.edges[child] = [times[keep:], values[keep:]]
+
+
 class AuxiliaryStats:
     """Joint samples dropped because a topic had no message close enough around them."""
 
@@ -167,7 +287,8 @@ class AuxiliaryStats:
 
 def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None = None,
                   wrench_topics: Sequence[str] = (), exerted_topics: Sequence[str] = (),
-                  tolerance: float = SYNC_TOLERANCE, stats: AuxiliaryStats | None = None) -> Iterator[Trajectory]:
+                  tolerance: float = SYNC_TOLERANCE, stats: AuxiliaryStats | None = None,
+                  base_frame: str | None = None, world_frame: str | None = None) -> Iterator[Trajectory]:
     """The joint chunks of an MCAP file with the base motion of ``base_topic`` (Odometry) and the loads
     of the WrenchStamped ``wrench_topics`` (negated: sensor convention) and ``exerted_topics`` (as
     they are) interpolated at their stamps (``time_ns``); see the module docstring."""
@@ -175,6 +296,7 @@ def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None 
     stats = stats if stats is not None else AuxiliaryStats()
     tolerance_ns = int(round(tolerance * 1e9))
     base = _Topic(path, base_topic, ODOMETRY, _odometry) if base_topic else None
+    tf = _TfTree(path, base_frame, world_frame) if base_frame and not base_topic else None
     loads = [(_Topic(path, topic, WRENCH_STAMPED, _wrench), -1.0) for topic in wrench_topics]
     loads += [(_Topic(path, topic, WRENCH_STAMPED, _wrench), 1.0) for topic in exerted_topics]
     topics = ([base] if base is not None else []) + [t for t, _ in loads]
@@ -194,6 +316,12 @@ def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None 
             keep &= usable
             brackets.append((times, values, k, u))
         changes: dict = {}
+        if tf is not None:  # the base pose from /tf: its rates are derived (--derive)
+            position, orientation, usable = tf.pose(at, tolerance_ns)
+            stats.dropped["/tf"] = stats.dropped.get("/tf", 0) + int(np.count_nonzero(keep & ~usable))
+            keep &= usable
+            changes = {"base_position": position, "base_orientation": orientation}
+            tf.release_before(int(at[-1]))
         if base is not None:
             times, values, k, u = brackets[0]
             if times.size:
