@@ -785,3 +785,28 @@ def test_mcap_base_from_tf_chains(tmp_path):
                                                     read_options={"base_frame": "base_link", "world_frame": "earth"}),
                                 bag, "--base-frame base_link: no chain of /tf transforms from 'earth' to it")
     assert not out.exists()
+
+
+def test_rerun_recording_moves_the_floating_base(tmp_path):
+    pytest.importorskip("rerun")
+    from click.testing import CliRunner
+
+    from rnecli.cli import main
+    from test_rerun import read_recording
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    log = tmp_path / "walk.csv"
+    write_floating_csv(log, model, np.arange(50) / 100.0)
+    rrd = tmp_path / "walk.rrd"
+    result = CliRunner().invoke(main, ["torques", str(DATA / "solo12.urdf"), str(log), "-o", str(tmp_path / "o.csv"),
+                                       "--floating-base", "--rerun", str(rrd), "--rerun-wrenches", "-q"],
+                                catch_exceptions=False)
+    assert result.exit_code == 0, result.stderr
+    recording = read_recording(rrd)
+    base = recording["/transforms/floating_base"]
+    assert base["time"].size == 50
+    translations = next(v for k, v in base.items() if k.endswith("translation"))
+    columns = read_csv_columns(log)
+    np.testing.assert_allclose(np.array(translations[-1]).ravel(),
+                               [columns[f"base/position/{a}"][-1] for a in "xyz"], rtol=0, atol=1e-6)
+    assert "/wrenches/floating_base/force" in recording

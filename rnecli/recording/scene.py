@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..dynamics import expand_mimic, inverse_dynamics, joint_transforms
+from ..dynamics import ExternalWrench, expand_mimic, inverse_dynamics, joint_transforms
 from ..model import RobotModel
 from ..pipeline import TorqueChunk, TorqueOptions
 from .sdk import first_line, time_index
@@ -114,6 +114,10 @@ class RobotScene:
         else:
             self._log_generated_geometry()
             self.geometry = "generated"
+        if model.floating:  # the base wrench arrows, in the base frame
+            for kind, color in WRENCH_COLORS.items():
+                self.rec.log(f"/wrenches/floating_base/{kind}", rr.CoordinateFrame(model.base_link),
+                             rr.Arrows3D.from_fields(colors=[color]), static=True)
         if self.wrenches:
             for i, entity in zip(model.independent, self._independent_entities):
                 frame = model.link_names[i]
@@ -176,8 +180,33 @@ class RobotScene:
                     columns=rr.Transform3D.columns(translation=translation[:, i], mat3x3=rotation[:, i],
                                                    parent_frame=[parents[i]] * rows.size,
                                                    child_frame=[model.link_names[i]] * rows.size))
+        if model.floating:
+            self._log_base(chunk, rows, index)
         if self.wrenches:
             self._log_wrenches(chunk, rows, index)
+
+    def _log_base(self, chunk: TorqueChunk, rows: np.ndarray, index: list) -> None:
+        """A floating base: the base link's pose in the world (``/transforms/floating_base``, parent frame
+        ``world``), so the robot moves through space, and the base wrench as arrows in the base frame
+        (``/wrenches/floating_base/force|moment``)."""
+        rr = self._rr
+        trajectory = chunk.trajectory
+        if trajectory.base_orientation is None or trajectory.base_position is None:
+            return
+        quaternion = trajectory.base_orientation[rows]
+        self.rec.send_columns(
+            "/transforms/floating_base", indexes=index,
+            columns=rr.Transform3D.columns(translation=trajectory.base_position[rows],
+                                           quaternion=quaternion, parent_frame=["world"] * rows.size,
+                                           child_frame=[self.model.base_link] * rows.size))
+        result = chunk.result
+        if result.base_force is None or result.base_moment is None:
+            return
+        zeros = np.zeros((rows.size, 3))
+        for kind, values, scale in (("force", result.base_force, self.force_scale),
+                                    ("moment", result.base_moment, self.moment_scale)):
+            self.rec.send_columns(f"/wrenches/floating_base/{kind}", indexes=index,
+                                  columns=rr.Arrows3D.columns(vectors=values[rows] * scale, origins=zeros))
 
     def _log_wrenches(self, chunk: TorqueChunk, rows: np.ndarray, index: list) -> None:
         rr = self._rr
@@ -188,9 +217,16 @@ class RobotScene:
         else:  # the run did not ask for wrenches: compute them at the drawn samples only
             velocity, acceleration = trajectory.velocity, trajectory.acceleration
             assert velocity is not None and acceleration is not None  # a result chunk has its derivatives
+            base = None
+            if self.model.floating:  # the base's motion at the drawn samples
+                from ..pipeline import base_motion
+
+                base = base_motion(_rows_of(trajectory, rows))
+            loads = list(self.options.external_wrenches) + [
+                ExternalWrench(link, v[rows, :3], v[rows, 3:]) for link, v in trajectory.loads.items()]
             extra = inverse_dynamics(self.model, trajectory.position[rows], velocity[rows], acceleration[rows],
-                                     gravity=self.options.gravity, external_wrenches=self.options.external_wrenches,
-                                     friction=False, wrenches=True)
+                                     gravity=self.options.gravity, external_wrenches=loads,
+                                     friction=False, wrenches=True, base=base)
             force, moment = extra.joint_force, extra.joint_moment
         zeros = np.zeros((rows.size, 3))
         for k, joint in enumerate(self._independent_entities):
@@ -199,3 +235,11 @@ class RobotScene:
                 self.rec.send_columns(
                     f"/wrenches/{joint}/{kind}", indexes=index,
                     columns=rr.Arrows3D.columns(vectors=values[:, k] * scale, origins=zeros))
+
+
+def _rows_of(trajectory, rows: np.ndarray):
+    """The samples ``rows`` of a trajectory's floating-base series (what :func:`base_motion` reads)."""
+    from ..trajectory import BASE_FIELDS
+
+    return trajectory.replace(**{name: None if getattr(trajectory, name) is None else getattr(trajectory, name)[rows]
+                                 for name in BASE_FIELDS})
