@@ -69,6 +69,7 @@ def random_model(rng, **kwargs):
 PINOCCHIO_JOINTS = {
     "revolute": lambda pin, axis: pin.JointModelRevoluteUnaligned(axis),
     "prismatic": lambda pin, axis: pin.JointModelPrismaticUnaligned(axis),
+    "free_flyer": lambda pin, axis: pin.JointModelFreeFlyer(),  # a floating base (test_floating_base.py)
 }
 
 

@@ -35,7 +35,8 @@ def info(robot, params):
     model = load_robot(robot, params)
     echo = click.echo
     echo(f"robot: {model.name}  ({robot})")
-    echo(f"base link: {model.base_link}")
+    echo(f"base link: {model.base_link}" + ("  (floating: a URDF floating joint frees it; 6 more DOF from the "
+                                             "trajectory's base/… columns)" if model.floating else ""))
     echo(f"degrees of freedom: {model.dof}  (moving joints: {model.n_joints})")
     echo(f"total mass: {model.total_mass:.6g} kg  (moving: {model.mass.sum():.6g} kg, fixed to base: "
          f"{model.base_mass:.6g} kg)")
