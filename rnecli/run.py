@@ -232,6 +232,9 @@ def retime_path(model: RobotModel, path_file, options: TorqueOptions = TorqueOpt
     ``default_position``) and retime them under the model's limits with ``options``' torque model
     (gravity, loads, friction) and ``settings``. Raises :class:`InputError` for bad input and
     :class:`~rnecli.errors.InfeasibleError` when no trajectory satisfies the limits."""
+    if model.floating:  # a path of joint waypoints says nothing of how the base moves
+        raise InputError(model.source, "floating base", "retiming a path needs a fixed-base robot (a path has no "
+                         "base motion; drop --floating-base, or make the URDF's floating joint fixed)")
     # joint_names/hold let a per-message format (MCAP) know which joints to look for; CSV ignores them.
     chunks = list(read_trajectory_chunks(path_file, require_time=False, joint_names=model.independent_names,
                                          hold=tuple(options.default_position), **(read_options or {})))
