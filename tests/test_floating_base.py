@@ -810,3 +810,30 @@ def test_rerun_recording_moves_the_floating_base(tmp_path):
     np.testing.assert_allclose(np.array(translations[-1]).ravel(),
                                [columns[f"base/position/{a}"][-1] for a in "xyz"], rtol=0, atol=1e-6)
     assert "/wrenches/floating_base/force" in recording
+
+
+def test_wrench_columns_on_a_fixed_base_robot_equal_the_same_constant_wrench(tmp_path, sample_data):
+    """A time-varying load column that happens to be constant gives exactly what --wrench gives, and
+    the two add up; --wrenches carries them too."""
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    robot = sample_data / "arm7.urdf"
+    source = (sample_data / "arm7_trajectory.csv").read_text().splitlines()
+    header = source[0] + "," + ",".join(f"wrench/arm7_tcp/{k}/{a}" for k in ("force", "moment") for a in "xyz")
+    path = tmp_path / "loaded.csv"
+    path.write_text("\n".join([header] + [row + ",0,0,20,0.5,0,0" for row in source[1:]]) + "\n")
+    constant = ExternalWrench("arm7_tcp", np.array([0.0, 0.0, 20.0]), np.array([0.5, 0.0, 0.0]))
+    run_torques(robot, path, tmp_path / "a.csv", TorqueOptions(wrenches=True))
+    run_torques(robot, sample_data / "arm7_trajectory.csv", tmp_path / "b.csv",
+                TorqueOptions(wrenches=True, external_wrenches=(constant,)))
+    a, b = read_csv_columns(tmp_path / "a.csv"), read_csv_columns(tmp_path / "b.csv")
+    for name in b:
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-12 * (1 + np.abs(b[name]).max()), err_msg=name)
+    double = ExternalWrench("arm7_tcp", 2 * constant.force, 2 * constant.moment)
+    run_torques(robot, path, tmp_path / "c.csv", TorqueOptions(external_wrenches=(constant,)))
+    run_torques(robot, sample_data / "arm7_trajectory.csv", tmp_path / "d.csv",
+                TorqueOptions(external_wrenches=(double,)))
+    c, d = read_csv_columns(tmp_path / "c.csv"), read_csv_columns(tmp_path / "d.csv")
+    for name in d:
+        np.testing.assert_allclose(c[name], d[name], rtol=0, atol=1e-12 * (1 + np.abs(d[name]).max()), err_msg=name)
