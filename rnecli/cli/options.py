@@ -560,8 +560,9 @@ def floating_base_options() -> Decorator:
         click.option("--floating-base", is_flag=True,
                      help="The robot's root link is a free body (6 DOF) whose motion the trajectory gives: CSV "
                           "columns base/position/x|y|z (m, world = gravity's frame) and base/orientation/x|y|z|w "
-                          "(unit quaternion, base axes in the world); optional base/linear_velocity/*, "
-                          "base/angular_velocity/* (base frame, as in nav_msgs/Odometry), "
+                          "(unit quaternion, base axes in the world); optional base/linear_velocity/* (m/s), "
+                          "base/angular_velocity/* (rad/s, also with --degrees; base frame, as in "
+                          "nav_msgs/Odometry), "
                           "base/linear_acceleration/* (d²/dt² of the position, in the base frame) and "
                           "base/angular_acceleration/* (derived with --derive when missing). Writes "
                           "base/force/x|y|z and base/moment/x|y|z: the wrench (base frame, moment about the base "
