@@ -25,6 +25,7 @@ from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
 from .provenance import BackgroundSha256, RunInfo, retime_record, run_info, write_metadata_sidecar
 from .retime import RetimeOptions, RetimeResult, retime
+from .rotations import UNIT_WARNING
 from .streaming import Peak
 from .transforms import TfSampler, output_tree
 from .trajectory import concatenate, match_joints
@@ -65,6 +66,15 @@ class ExtraSeries:
     when: Callable | None = None
 
 
+@dataclass(frozen=True)
+class ExtraColumns:
+    """Single output columns computed from each result chunk (a floating base's only, today: CSV
+    ``scalars``), e.g. the centre of mass: ``compute(model, chunk, options) -> {column: (T,)}``."""
+
+    columns: tuple
+    compute: Callable
+
+
 def derivative_label(chunk: TorqueChunk, given_velocity: bool, given_acceleration: bool, options: TorqueOptions) -> str:
     savgol = f" (window {options.window}, order {options.order})" if options.derive == "savgol" else ""
     method = options.derive + savgol
@@ -89,7 +99,21 @@ def result_mapping(chunk: TorqueChunk) -> dict:
         out["time_ns"] = t.time_ns
     if t.effort is not None:
         out["measured_effort"] = t.effort
+    result = chunk.result
+    if result.base_force is not None and result.base_moment is not None:  # a floating base's wrench
+        out["base_force"], out["base_moment"] = result.base_force, result.base_moment
+        out.update(base_wrench_columns(result.base_force, result.base_moment))
     return out
+
+
+#: The output columns of a floating base's generalised force (N; N·m about the base origin; base frame).
+BASE_WRENCH_COLUMNS = tuple(f"base/{kind}/{axis}" for kind in ("force", "moment") for axis in "xyz")
+
+
+def base_wrench_columns(force, moment) -> dict:
+    """``base/force/x`` … ``base/moment/z`` (T,) columns of a base wrench."""
+    values = np.concatenate([force, moment], axis=1)
+    return {name: values[:, k] for k, name in enumerate(BASE_WRENCH_COLUMNS)}
 
 
 def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions = TorqueOptions(), *,
@@ -97,7 +121,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 extra_series: Sequence[ExtraSeries] = (), observers: Sequence[ChunkObserver] = (),
                 writer_options: dict | None = None, read_options: dict | None = None,
                 tf: bool | None = None, tf_max_rate: float = TF_MAX_RATE,
-                record: dict | None = None, window=None) -> RunSummary:
+                record: dict | None = None, window=None,
+                extra_columns: Sequence["ExtraColumns"] = ()) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
@@ -143,6 +168,7 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         yield from chunks
 
     peak = Peak(model.dof, value=0.0, time=0.0)  # |τ| ≥ 0: an all-zero joint peaks at 0 "at" t = 0
+    deviation = 0.0  # the largest |‖q‖ − 1| of a base orientation that the reader normalised
     samples = 0
     t0 = t_end = None
     info = None
@@ -151,7 +177,9 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     writer_options = dict(writer_options or {})
     tf = writer_options.pop("tf", tf)
     tf_max_rate = writer_options.pop("tf_max_rate", tf_max_rate)
-    tree = output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
+    # /tf follows the joints from the robot's root; a floating base's own pose is not on /tf yet, so a
+    # floating-base run writes none rather than a robot pinned to the origin.
+    tree = None if model.floating else output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
     sampler = TfSampler(tree) if tree is not None else None
     try:
         for chunk in torque_chunks(model, all_chunks(), options):
@@ -163,6 +191,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                                 trajectory_sha256=trajectory_hash if hash_at_open else BackgroundSha256(None))
                 if record:
                     info = dataclasses.replace(info, **record)
+                floating = {"scalars": BASE_WRENCH_COLUMNS + tuple(c for e in extra_columns for c in e.columns),
+                            "base_frame": model.base_link} if model.floating else {}
                 opened = NoOutput() if output_path is None else open_result_writer(output_path, model.independent_names,
                                             quantities=("position", "velocity", "acceleration", "effort"),
                                             extra=tuple(e.name for e in extra_series),
@@ -170,12 +200,15 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                                             frames={model.joint_names[i]: model.link_names[i]
                                                     for i in model.independent},
                                             **({"tf": tree.tf_tree()} if tree is not None else {}),
-                                            **(writer_options or {}))
+                                            **floating, **(writer_options or {}))
                 opened.__enter__()
                 writer = opened  # only a writer that opened is closed (and its temporary removed) on error
             mapping = result_mapping(chunk)
             for extra in extra_series:
                 mapping[extra.name] = extra.compute(model, chunk, options)
+            for columns in extra_columns:
+                mapping.update(columns.compute(model, chunk, options))
+            deviation = max(deviation, chunk.trajectory.metadata.get("quaternion_deviation", 0.0))
             if sampler is not None:  # the link poses of the samples that get a /tf message
                 mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position)
             writer.write(mapping)
@@ -203,9 +236,15 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     read_stats = first.metadata.get("read_stats")
     if read_stats is not None:
         summary.warnings.extend(read_stats.warnings())
+    auxiliary_stats = first.metadata.get("auxiliary_stats")  # MCAP base/wrench topics: samples dropped
+    if auxiliary_stats is not None:
+        summary.warnings.extend(auxiliary_stats.warnings())
     summary.warnings.extend(f"--default-position {name}: the trajectory has joint '{name}' too; it was held at "
                             f"{options.default_position[name]:g} as asked, the file's values were not used"
                             for name in shadowed)
+    if deviation > UNIT_WARNING:
+        summary.warnings.append(f"{trajectory_path}: base/orientation: quaternions off unit norm by up to "
+                                f"{deviation:.3g} were normalised")
     for observer in observers:
         observer.finish(summary)
     return summary
@@ -250,6 +289,9 @@ def retime_path(model: RobotModel, path_file, options: TorqueOptions = TorqueOpt
     ``default_position``) and retime them under the model's limits with ``options``' torque model
     (gravity, loads, friction) and ``settings``. Raises :class:`InputError` for bad input and
     :class:`~rnecli.errors.InfeasibleError` when no trajectory satisfies the limits."""
+    if model.floating:  # a path of joint waypoints says nothing of how the base moves
+        raise InputError(model.source, "floating base", "retiming a path needs a fixed-base robot (a path has no "
+                         "base motion; drop --floating-base, or make the URDF's floating joint fixed)")
     # joint_names/hold let a per-message format (MCAP) know which joints to look for; CSV ignores them.
     chunks = list(read_trajectory_chunks(path_file, require_time=False, joint_names=model.independent_names,
                                          hold=tuple(options.default_position), **(read_options or {})))

@@ -92,6 +92,7 @@ class ReportAccumulator:
         self.residual_sum = np.zeros(n)
         self.moments = Moments(n)
         self.has_measured: bool | None = None  # decided by the first chunk
+        self.base_peak = Peak(6) if model.floating else None  # |base force|, |base moment| per axis
         self.report: Report | None = None
 
     def on_chunk(self, chunk) -> None:
@@ -124,6 +125,9 @@ class ReportAccumulator:
             self._sub_block(t[a:b], tau[a:b], q[a:b], qd[a:b])
         self.integrals.finish()
 
+        result = chunk.result
+        if self.base_peak is not None and result.base_force is not None and result.base_moment is not None:
+            self.base_peak.update(np.abs(np.concatenate([result.base_force, result.base_moment], axis=1)), t)
         if self.has_measured and traj.effort is not None:
             residual = traj.effort - tau
             self.residual_peak.update(np.abs(residual), t)
@@ -245,4 +249,11 @@ class ReportAccumulator:
         if provenance is not None and not self.report.robot:
             self.report.robot = str(provenance.get("robot") or "")
             self.report.trajectory = str(provenance.get("trajectory") or provenance.get("path") or "")
+        if self.base_peak is not None:
+            value, time = self.base_peak.value, self.base_peak.time
+            self.report.base_wrench = {"frame": self.model.base_link,
+                                       "peak_abs_force_N": [float(v) for v in value[:3]],
+                                       "peak_force_time_s": [float(v) for v in time[:3]],
+                                       "peak_abs_moment_Nm": [float(v) for v in value[3:]],
+                                       "peak_moment_time_s": [float(v) for v in time[3:]]}
         return self.report

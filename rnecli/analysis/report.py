@@ -134,6 +134,8 @@ class Report:
     friction_fit: list[FrictionFitResult] | None = None
     elapsed_s: float | None = None
     provenance: dict | None = None  # what the result was computed from (the output's metadata record)
+    #: a floating base's wrench peaks (see the schema's ``base_wrench``), None for a fixed base
+    base_wrench: dict | None = None
 
     @property
     def passed(self) -> bool:
@@ -167,6 +169,8 @@ class Report:
         out["friction_fit"] = body["friction_fit"]
         if self.provenance is not None:
             out["provenance"] = self.provenance
+        if self.base_wrench is not None:
+            out["base_wrench"] = body["base_wrench"]
         return clean(out)
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -209,6 +213,15 @@ class Report:
         return header, [[r.name, _g(r.rms), _g(r.mean), _g(r.peak_abs), _g(r.peak_time_s),
                          "-" if r.correlation is None else f"{r.correlation:.6f}"] for r in self.residuals]
 
+    def _base_line(self) -> str:
+        b = self.base_wrench or {}
+
+        def peaks(values, times, unit):
+            return ", ".join(f"{axis} {_g(v)} {unit} at {_g(t)} s" for axis, v, t in zip("xyz", values, times))
+        force = peaks(b["peak_abs_force_N"], b["peak_force_time_s"], "N")
+        moment = peaks(b["peak_abs_moment_Nm"], b["peak_moment_time_s"], "N·m")
+        return f"base wrench peaks ({b.get('frame', '')} frame): |force| {force}; |moment| {moment}"
+
     def format_text(self, width: int | None = None) -> str:
         """The report as text tables. ``width``: the terminal's columns; the main table then
         keeps the columns that fit, most telling first (:data:`COLUMN_PRIORITY`), and says which
@@ -216,6 +229,8 @@ class Report:
         header, rows = self._rows()
         lines = [*_wrap(self._run_line(), width), *fit_table(header, rows, width, COLUMN_PRIORITY),
                  *(wrapped for line in self._violation_lines() for wrapped in _wrap(line, width))]
+        if self.base_wrench is not None:
+            lines += _wrap(self._base_line(), width)
         if self.residuals:
             lines.append("residuals (measured − computed effort):")
             residual_header, residual_rows = self._residual_rows()
@@ -230,6 +245,8 @@ class Report:
         header, rows = self._rows()
         lines = [self._run_line(), "", *_markdown_table(header, rows), ""]
         lines += [f"- {line.strip()}" if k else line for k, line in enumerate(self._violation_lines())]
+        if self.base_wrench is not None:
+            lines += ["", self._base_line()]
         if self.residuals:
             lines += ["", "Residuals (measured − computed effort):", "", *_markdown_table(*self._residual_rows())]
         if self.friction_fit:

@@ -8,9 +8,9 @@ import click
 from .. import console, defaults
 from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, TorqueModel, analysis_options,
-                      cache_option, flag, jobs_option, log_reading_options, mcap_options, mcap_viewer_options,
-                      model_cache, quiet_option, torque_model_options)
+from .options import (Analysis, FloatingBase, LogReading, McapInput, McapOutput, McapViewer, TorqueModel,
+                      analysis_options, cache_option, flag, floating_base_options, jobs_option, log_reading_options,
+                      mcap_options, mcap_viewer_options, model_cache, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -29,6 +29,7 @@ from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, T
 @click.option("--skip-existing", is_flag=True,
               help="Leave out inputs whose result is newer than the input, the robot file and the params file.")
 @torque_model_options()
+@floating_base_options()
 @analysis_options(batch=True)
 @mcap_options(batch=True)
 @mcap_viewer_options(batch=True)
@@ -87,7 +88,8 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
 
         from ..loaders.cache import ENVIRONMENT_OFF
         os.environ[ENVIRONMENT_OFF] = "1"
-    model = batch_lib.load_model(robot, model_options.params)
+    floating = FloatingBase.from_params(ctx)
+    model = floating.model(batch_lib.load_model(robot, model_options.params), robot)  # checked once, up front
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     files = batch_lib.expand_inputs(inputs)
@@ -96,6 +98,11 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     mcap_read = mcap_in.reader_options(changed_only=True)
     from ..io import COLUMNAR_FORMATS, MESSAGE_LOG_FORMATS, is_message_log
 
+    # A floating base's and the loads' MCAP topics (an error when no input is an MCAP file).
+    has_mcap = any(f.lower().endswith(".mcap") for f in files)
+    auxiliary = floating.reader_options("inputs.mcap" if has_mcap else "inputs.csv")
+    if any(auxiliary.get(key) for key in ("base_topic", "base_frame", "wrench_topics", "exerted_topics")):
+        mcap_read.update(auxiliary)
     if mcap_read and not any(is_message_log(f) for f in files):
         raise click.UsageError("--topic, --time-source, --salvage and --reorder-window apply to .mcap inputs, "
                                "and there are none (nor rosbag2, .db3 or .bag inputs)")
@@ -127,7 +134,8 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
                              writer_options=writer_options, analysis=analysis.settings(),
                              record={"margins": {"effort": analysis.effort_margin,
                                                  "velocity": analysis.velocity_margin},
-                                     "argv": command_line(ctx.meta.get("rnecli.argv"))})
+                                     "argv": command_line(ctx.meta.get("rnecli.argv"))},
+                             floating_base=floating.floating_base, centroidal=floating.centroidal)
     show = sys.stderr.isatty() and not quiet
     # Progress within files, by samples, when a terminal shows it (local runs; Dask reports files only).
     counter = batch_lib.sample_counter() if show and scheduler is None else None

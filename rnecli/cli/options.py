@@ -878,3 +878,98 @@ def model_cache(ctx: click.Context) -> bool | None:
     """``load_robot``'s ``cache`` argument for this command: False with --no-cache, else None
     (on, unless RNECLI_NO_CACHE says otherwise)."""
     return False if ctx.params.get("no_cache") else None
+# ----- floating base and loads ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FloatingBase(OptionGroup):
+    """A floating base (the robot's root link free, its motion from the trajectory) and what to
+    write of it."""
+
+    floating_base: bool = False
+    centroidal: bool = False
+    base_topic: str | None = None
+    wrench_topics: tuple[str, ...] = ()
+    exerted_topics: tuple[str, ...] = ()
+    sync_tolerance: float = defaults.SYNC_TOLERANCE
+    base_frame: str | None = None
+    world_frame: str | None = None
+    changed: tuple[str, ...] = ()
+
+    MCAP_FIELDS = ("base_topic", "base_frame", "world_frame", "wrench_topics", "exerted_topics", "sync_tolerance")
+
+    def reader_options(self, trajectory) -> dict:
+        """The MCAP reader's options for the base and wrench topics (a usage error on a CSV trajectory,
+        where they would be silently ignored)."""
+        given = [name for name in self.MCAP_FIELDS if name in self.changed]
+        if not str(trajectory).lower().endswith(".mcap"):
+            if given:
+                raise click.BadParameter("only applies to .mcap trajectories (a CSV gives base/… and "
+                                         "wrench/… columns)", param_hint=flag(given[0]))
+            return {}
+        for name in ("base_topic", "base_frame"):
+            if getattr(self, name) and not self.floating_base:
+                raise click.BadParameter("needs --floating-base", param_hint=flag(name))
+        if self.base_topic and self.base_frame:
+            raise click.BadParameter("give the base's motion once: --base-topic (Odometry) or --base-frame (/tf)",
+                                     param_hint="--base-frame")
+        if self.world_frame and not self.base_frame:
+            raise click.BadParameter("applies with --base-frame", param_hint="--world-frame")
+        return {"base_topic": self.base_topic, "base_frame": self.base_frame, "world_frame": self.world_frame,
+                "wrench_topics": self.wrench_topics, "exerted_topics": self.exerted_topics,
+                "tolerance": self.sync_tolerance}
+
+    def model(self, model: RobotModel, robot) -> RobotModel:
+        """``model`` with its base free when asked (a URDF floating joint frees it anyway)."""
+        if self.centroidal and not (self.floating_base or model.floating):
+            raise click.BadParameter("needs a floating base (--floating-base, or a URDF floating joint)",
+                                     param_hint="--centroidal")
+        if not self.floating_base:
+            return model
+        from ..floating import floating_model
+
+        return floating_model(model, robot)
+
+
+def floating_base_options() -> Decorator:
+    """--floating-base, --centroidal (:class:`FloatingBase`)."""
+    return options(
+        click.option("--floating-base", is_flag=True,
+                     help="The robot's root link is a free body (6 DOF) whose motion the trajectory gives: CSV "
+                          "columns base/position/x|y|z (m, world = gravity's frame) and base/orientation/x|y|z|w "
+                          "(unit quaternion, base axes in the world); optional base/linear_velocity/* (m/s), "
+                          "base/angular_velocity/* (rad/s, also with --degrees; base frame, as in "
+                          "nav_msgs/Odometry), "
+                          "base/linear_acceleration/* (d²/dt² of the position, in the base frame) and "
+                          "base/angular_acceleration/* (derived with --derive when missing). Writes "
+                          "base/force/x|y|z and base/moment/x|y|z: the wrench (base frame, moment about the base "
+                          "origin) the world must apply to the base beyond the given loads. A URDF 'floating' "
+                          "joint from a world link means the same. --gravity is then in the world frame."),
+        click.option("--centroidal", is_flag=True,
+                     help="With a floating base: also write com/x|y|z (m) and the centroidal momentum "
+                          "momentum/linear/x|y|z (kg·m/s) and momentum/angular/x|y|z (kg·m²/s, about the CoM), "
+                          "world frame."),
+        click.option("--base-topic", metavar="TOPIC",
+                     help="MCAP input with --floating-base: the base's motion from this nav_msgs/msg/Odometry "
+                          "topic (pose of child_frame_id in header.frame_id = the world; twist in the child "
+                          "frame), interpolated at the joint samples' stamps."),
+        click.option("--base-frame", metavar="FRAME",
+                     help="MCAP input with --floating-base: the base's pose is that of FRAME in the /tf "
+                          "(and /tf_static) transforms, chains of transforms composed; its rates are derived."),
+        click.option("--world-frame", metavar="FRAME",
+                     help="With --base-frame: the fixed frame the base's pose is taken in [default: the topmost "
+                          "frame above the base]."),
+        click.option("--wrench-topic", "wrench_topics", multiple=True, metavar="TOPIC",
+                     help="MCAP input: a geometry_msgs/msg/WrenchStamped force/torque sensor topic; "
+                          "header.frame_id names a link or fixed frame of the model. A sensor publishes the "
+                          "wrench the environment applies to it (ROS convention), the opposite of --wrench: "
+                          "it is negated. Repeatable; interpolated at the joint samples' stamps."),
+        click.option("--wrench-topic-exerted", "exerted_topics", multiple=True, metavar="TOPIC",
+                     help="As --wrench-topic, for a driver that publishes what the link exerts on its "
+                          "environment (the --wrench convention): not negated. Repeatable."),
+        click.option("--sync-tolerance", type=click.FloatRange(min=0), default=defaults.SYNC_TOLERANCE,
+                     show_default=True, metavar="SECONDS",
+                     help="MCAP base/wrench topics: a joint sample between two messages further apart than "
+                          "this, or outside a topic's time range, is dropped (and counted in a warning)."),
+    )
+

@@ -9,11 +9,12 @@ import click
 from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
 from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
-from .options import (Analysis, LogReading, McapInput, McapOutput, McapViewer, Performance, Plot, RetimeLimits, Rerun,
-                      RobotSource, TorqueModel, ViewerError, Window, analysis_options, cache_option, flag,
-                      log_reading_options, mcap_options, mcap_viewer_options, model_cache, output_option,
-                      performance_options, plot_option, quiet_option, rerun_options, retime_limit_options,
-                      robot_source_options, torque_model_options, verbose_option, window_options)
+from .options import (Analysis, FloatingBase, LogReading, McapInput, McapOutput, McapViewer, Performance, Plot,
+                      RetimeLimits, Rerun, RobotSource, TorqueModel, ViewerError, Window, analysis_options,
+                      cache_option, flag, floating_base_options, log_reading_options, mcap_options,
+                      mcap_viewer_options, model_cache, output_option, performance_options, plot_option, quiet_option,
+                      rerun_options, retime_limit_options, robot_source_options, torque_model_options, verbose_option,
+                      window_options)
 from .retime import print_retime_summary
 
 
@@ -25,6 +26,7 @@ from .retime import print_retime_summary
                "--report or --fit-friction): nothing is written but the report (and the fit).",
                required=False)
 @torque_model_options()
+@floating_base_options()
 @quiet_option("Print nothing on success (no summary, no warnings, no progress); errors and --fail-on-limit "
               "violations still print.")
 @verbose_option()
@@ -51,6 +53,12 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
     'velocity/…', 'acceleration/…' and measured 'effort/…'; columns are matched to the model by
     joint name. Missing velocities/accelerations are derived (--derive). '-' reads the CSV from
     standard input (so does a FIFO or /dev/stdin).
+
+    Loads that vary in time: columns 'wrench/<link>/force/x|y|z' (N) and
+    'wrench/<link>/moment/x|y|z' (N·m), with the meaning of --wrench (what LINK exerts on its
+    environment, link frame, moment about the link origin; any link or fixed frame; added to the
+    --wrench loads). A force/torque sensor measures the opposite (the wrench applied to it): negate
+    such columns. A humanoid, legged or mobile robot: --floating-base (base/… columns).
 
     TRAJECTORY may also be an MCAP file (e.g. `ros2 bag record -s mcap`) with a
     sensor_msgs/msg/JointState topic (CDR or JSON) or foxglove.JointStates (JSON or protobuf,
@@ -108,6 +116,7 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
     import dataclasses
     from pathlib import Path
 
+    from ..floating import floating_extra_columns
     from ..loaders import load_robot
     from ..run import retime_path, retimed_chunk, retimed_options, run_torques
     from ..session import DegreesHint, TorqueAnalysis
@@ -138,10 +147,13 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
                         "--report": analysis.report_path,
                         "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path,
                         "--plot": plot.plot_path})
-    model = load_robot(robot, model_options.params, payloads=model_options.payloads(), cache=model_cache(ctx))
+    floating = FloatingBase.from_params(ctx)
+    model = floating.model(load_robot(robot, model_options.params, payloads=model_options.payloads(),
+                                      cache=model_cache(ctx)), robot)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
+    read_options.update(floating.reader_options(trajectory))
     viewer.check(trajectory, output)
     if viewer.start_time is not None:
         writer_options["start_time_ns"] = viewer.start_time_ns()
@@ -185,7 +197,9 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
         summary = run_torques(robot, trajectory, output, options, params=model_options.params, model=model,
                               chunks=chunks, extra_series=session.extra_series, observers=observers,
                               read_options=read_options, writer_options=writer_options, record=record,
-                              window=window, **viewer.run_options())
+                              window=window, **viewer.run_options(),
+                              extra_columns=floating_extra_columns(model, centroidal=floating.centroidal,
+                                                                   components=analysis.components))
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording

@@ -60,6 +60,10 @@ def result_format(path) -> str:
     return suffix
 
 
+#: MCAP reader options naming other topics: a floating base's Odometry, WrenchStamped loads.
+AUXILIARY_OPTIONS = ("base_topic", "wrench_topics", "exerted_topics", "base_frame", "world_frame", "tolerance")
+
+
 def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None, hold=(), **options
                            ) -> Iterator[Trajectory]:
     """The trajectory in ``path`` as consecutive chunks (format by extension).
@@ -89,10 +93,23 @@ def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None,
     kind = trajectory_format(path)
     if kind in (".db3", ".bag", ROSBAG2):
         from .rosbag import read_bag_chunks
+
+        asked = [key for key in AUXILIARY_OPTIONS[:4] if options.get(key)]
+        if asked:  # the base and load topics are read from MCAP files (rnecli.io.mcap.auxiliary) only
+            raise InputError(str(path), None, f"{asked[0].replace('_', '-')}: base and wrench topics are read "
+                             "from .mcap trajectories only (convert the bag: `ros2 bag convert` or `mcap convert`)")
+        options = {key: value for key, value in options.items() if key not in AUXILIARY_OPTIONS}
         return read_bag_chunks(path, joint_names=joint_names, hold=hold, **options)
     if kind == ".mcap":
         from .mcap import read_mcap_chunks
-        return read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
+        # A floating base and measured loads from other topics (rnecli.io.mcap.auxiliary), if asked.
+        auxiliary = {key: options.pop(key) for key in AUXILIARY_OPTIONS if key in options}
+        chunks = read_mcap_chunks(path, joint_names=joint_names, hold=hold, **options)
+        if any(auxiliary.get(key) for key in AUXILIARY_OPTIONS[:4]):
+            from .mcap.auxiliary import attach_topics
+            return attach_topics(chunks, path, **auxiliary)
+        return chunks
+    options = {key: value for key, value in options.items() if key not in AUXILIARY_OPTIONS}
     if trajectory_format(path) in COLUMNAR_FORMATS:
         from .parquet import read_columnar_chunks
         return read_columnar_chunks(path, require_time=require_time, joint_names=joint_names, **options)
