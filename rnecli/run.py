@@ -139,11 +139,11 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     """
     started = _time.perf_counter()
     # The trajectory's hash (provenance) on a thread, beside the reading; waited for when the
-    # metadata is needed: at the writer's opening for MCAP (its metadata record comes first), else
+    # metadata is needed: at the writer's opening for MCAP and Parquet/Feather (the metadata is inside the file), else
     # at the end (a CSV result's metadata is its sidecar, written last).
     trajectory_hash = BackgroundSha256(trajectory_path)
     hash_at_open = output_path is not None and str(output_path) != "-" and \
-        Path(str(output_path)).suffix.lower() == ".mcap"
+        Path(str(output_path)).suffix.lower() in (".mcap", ".parquet", ".feather", ".arrow")  # metadata inside
     if options.threads > 1:  # before the file's data fill this process (see start_workers)
         from .dynamics import start_workers
 

@@ -51,7 +51,9 @@ def test_results_equal_the_csv_bit_for_bit_with_metadata_inside(tmp_path, suffix
     run("torques", ARM, MOTION, "-o", out, "--wrenches", "--components", "-q", "--chunk-size", "300")
     same_bits(table_of(tmp_path / "out.csv"), table_of(out))
     sidecar = json.loads((tmp_path / "out.csv.meta.json").read_text())
-    assert read_metadata(out) == {**sidecar, "trajectory": sidecar["trajectory"]}
+    inside = read_metadata(out)
+    assert inside.pop("argv")[:4] == sidecar.pop("argv")[:4]  # the same command on the same files
+    assert inside == sidecar
     assert not (tmp_path / f"out{suffix}.meta.json").exists()  # the metadata is in the file
     if suffix == ".parquet":  # one row group per chunk: written as it streams
         assert pq.ParquetFile(out).metadata.num_row_groups == -(-2501 // 300)
