@@ -31,16 +31,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Callable, Iterable, Iterator, Sequence
 
-from .errors import InputError
+from . import defaults
+from .errors import ClusterError, InputError, OutputError, output_error
 from .pipeline import TorqueOptions
-from .processes import start_method
+from .processes import die_with_parent, start_method
 from .provenance import batch_record, has_sidecar
 from .session import AnalysisOptions, analysis_hooks
 
 #: Trajectory files a folder input contributes (matched case-insensitively).
 BATCH_SUFFIXES = (".csv", ".mcap")
 REPORT_NAME = "report.json"
-CONNECT_TIMEOUT_S = 20  # to reach a Dask scheduler
+CONNECT_TIMEOUT_S = defaults.SCHEDULER_TIMEOUT  # s, to reach a Dask scheduler
 
 OK, FAILED, SKIPPED = "ok", "failed", "skipped"
 
@@ -328,15 +329,23 @@ def run_one(job: BatchJob, input_path: str) -> FileResult:
     """Run the torque pipeline on one input; bad input becomes ``status="failed"`` with the
     one-line error. Unexpected exceptions are caught too (``internal=True``, with the traceback)
     so a batch always finishes; ``KeyboardInterrupt`` / ``SystemExit`` propagate."""
+    from .io.atomic import OutputTransaction
+
     output_path = job.output_for(input_path)
     started = _time.perf_counter()
     try:
-        if is_url(input_path) or is_url(output_path) or is_url(job.robot) or (job.params and is_url(job.params)):
-            result = _run_staged(job, input_path, output_path)
-        else:
-            result = _run_local(job, input_path, output_path)
-    except InputError as error:
+        # A file's result and sidecar are committed together when it finishes (independently of
+        # the batch: a finished file stays finished), fsync-ed, since --skip-existing trusts them.
+        with OutputTransaction(independent=True, durable=True):
+            if is_url(input_path) or is_url(output_path) or is_url(job.robot) or (job.params and is_url(job.params)):
+                result = _run_staged(job, input_path, output_path)
+            else:
+                result = _run_local(job, input_path, output_path)
+    except (InputError, OutputError) as error:
         result = FileResult(input=str(input_path), output=None, status=FAILED, error=str(error))
+    except (OSError, MemoryError) as error:  # the one mapping of operating-system errors (see rnecli.errors)
+        line = str(output_error(getattr(error, "filename", None) or output_path, error))
+        result = FileResult(input=str(input_path), output=None, status=FAILED, error=line)
     except Exception as error:  # a bug: keep going, but say so loudly
         text = "".join(traceback.format_exception_only(type(error), error)).strip()
         result = FileResult(input=str(input_path), output=None, status=FAILED, internal=True,
@@ -434,6 +443,11 @@ def _init_worker():
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent may treat SIGTERM as Ctrl-C; a worker just stops
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    # A parent killed outright (SIGKILL: no cleanup) must not leave its workers computing and writing
+    # results; their temporaries (named with their pid) are removed by the next run on the same outputs.
+    die_with_parent(signal.SIGTERM)
     import pyarrow
     pyarrow.set_cpu_count(1)
     pyarrow.set_io_thread_count(1)
@@ -542,7 +556,49 @@ def _absolute_job(job: BatchJob) -> BatchJob:
     return replace(job, robot=_absolute(job.robot), params=_absolute(job.params), output_dir=_absolute(job.output_dir))
 
 
-def _results_dask(job: BatchJob, inputs: Sequence[str], scheduler) -> Iterator[FileResult]:
+def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S):
+    """A ``distributed.Client`` on the scheduler at ``address``, or :class:`ClusterError` within
+    ``timeout`` seconds (plus a fraction of a second) whatever the address does: refuses the
+    connection, accepts it and says nothing (a silent listener), or answers in another protocol
+    (an HTTP server: Dask's framing then reads a length of exabytes). Dask's own timeouts are set
+    to ``timeout`` too, but the handshake can outlast them, so the connection is made in a helper
+    thread and abandoned (a daemon thread: it cannot hold the exit) when the deadline passes."""
+    import threading
+
+    import dask
+    from distributed import Client
+
+    outcome: dict = {}
+    settings = {"distributed.comm.timeouts.connect": f"{timeout}s",
+                "distributed.comm.timeouts.tcp": f"{timeout}s"}
+
+    def connect():
+        try:
+            with dask.config.set(settings):
+                outcome["client"] = Client(address, timeout=timeout, set_as_default=False)
+        except BaseException as error:  # noqa: BLE001 - reported below, in the caller's thread
+            outcome["error"] = error
+
+    thread = threading.Thread(target=connect, name="rnecli-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    where = f"Dask scheduler at {address}"
+    if "client" in outcome:
+        return outcome["client"]
+    error = outcome.get("error")
+    if error is None:
+        raise ClusterError(f"cannot reach the {where}: no answer in {timeout:g} s (is it a Dask scheduler? "
+                           "--scheduler-timeout sets the wait)")
+    if isinstance(error, MemoryError):  # a length read from a peer that is no Dask scheduler
+        raise ClusterError(f"cannot reach the {where}: it does not speak the Dask protocol") from None
+    if isinstance(error, ValueError):  # a malformed address
+        raise ClusterError(f"cannot reach the {where}: {error}") from None
+    text = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    raise ClusterError(f"cannot reach the {where}: {text}") from None
+
+
+def _results_dask(job: BatchJob, inputs: Sequence[str], scheduler,
+                  timeout: float = CONNECT_TIMEOUT_S) -> Iterator[FileResult]:
     """Results in completion order from a Dask distributed cluster (``scheduler``: an address
     such as ``tcp://host:8786``, or a ``distributed.Client``). On interruption the pending tasks
     are cancelled; a task already running finishes its (atomic) output."""
@@ -551,13 +607,7 @@ def _results_dask(job: BatchJob, inputs: Sequence[str], scheduler) -> Iterator[F
     except ImportError:
         raise InputError(None, "--scheduler", "needs Dask distributed: pip install 'rnecli[dask]'") from None
     own_client = not isinstance(scheduler, Client)
-    if own_client:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError) as error:
-            raise InputError(None, f"--scheduler {scheduler}", f"cannot reach the Dask scheduler: {error}") from None
-    else:
-        client = scheduler
+    client = connect_scheduler(scheduler, timeout) if own_client else scheduler
     # Workers have their own working folder: local paths go to them absolute.
     remote_job = _absolute_job(job)
     futures = []
@@ -643,11 +693,12 @@ class Progress:
 
 def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = None, scheduler=None,
               skip_existing: bool = False, on_result: Callable[[FileResult], None] | None = None,
-              report: bool = True) -> BatchOutcome:
+              report: bool = True, scheduler_timeout: float = CONNECT_TIMEOUT_S) -> BatchOutcome:
     """Run ``job`` over ``inputs`` (already expanded, see :func:`expand_inputs`).
 
     ``scheduler``: a Dask scheduler address or client (else local processes: ``workers``, default
-    the number of cores; 1 runs in this process). ``skip_existing``: leave inputs whose output
+    the number of cores; 1 runs in this process); ``scheduler_timeout``: seconds to reach it
+    (:class:`~rnecli.errors.ClusterError` after that). ``skip_existing``: leave inputs whose output
     is up to date (:func:`is_up_to_date`). Writes ``<output dir>/report.json`` (atomically, also
     after an interruption, listing what finished) unless ``report=False``; a
     ``KeyboardInterrupt`` is re-raised after that.
@@ -671,7 +722,7 @@ def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = Non
     if not todo:
         stream = iter(())
     elif scheduler is not None:
-        stream = _results_dask(job, todo, scheduler)
+        stream = _results_dask(job, todo, scheduler, scheduler_timeout)
     elif workers == 1 or len(todo) == 1:
         stream = _results_in_process(job, todo)
     else:
@@ -705,10 +756,14 @@ def make_output_dir(output_dir: str) -> None:
         fs, path = _url_fs(output_dir)
         fs.makedirs(path, exist_ok=True)
         return
+    from .errors import os_reason
+    from .io.atomic import check_writable
+
     try:
         os.makedirs(output_dir, exist_ok=True)
     except OSError as error:
-        raise InputError(output_dir, None, f"cannot create the output folder: {error.strerror}") from None
+        raise OutputError(output_dir, os_reason(error), verb="cannot create the output folder") from None
+    check_writable(os.path.join(output_dir, REPORT_NAME))  # a read-only folder: refused before any work
 
 
 def report_dict(job: BatchJob, outcome: BatchOutcome, total: int) -> dict:
@@ -733,7 +788,8 @@ def write_report(job: BatchJob, outcome: BatchOutcome, total: int) -> str:
     from .io.atomic import AtomicOutput
 
     path = os.path.join(job.output_dir, REPORT_NAME)
-    with AtomicOutput(path) as handle:
+    # On its own (not with a transaction): it is written also on the way out of an interrupted batch.
+    with AtomicOutput(path, independent=True, durable=True) as handle:
         handle.write(text)
     return path
 

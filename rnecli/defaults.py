@@ -41,11 +41,14 @@ TORQUE_LIMITS = True  # the effort limits constrain the motion, through the dyna
 RETIME_DT = 0.001  # s, output sample period
 START_VELOCITY = 0.0  # fraction of the fastest path speed the velocity limits allow
 END_VELOCITY = 0.0
+RETIME_MAX_SAMPLES = 20_000_000  # output samples of one retiming (held in memory at once; --dt below that errs)
+RETIME_BYTES_PER_SAMPLE = 1024  # a generous estimate of the memory a retimed sample needs while it is checked
 RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
 
 # ----- batch -----
 BATCH_OUTPUT_FORMATS = ("csv", "mcap")
 BATCH_OUTPUT_FORMAT = "csv"
+SCHEDULER_TIMEOUT = 10.0  # s: batch --scheduler gives up reaching the Dask scheduler after this long
 
 # ----- Rerun recordings -----
 RERUN_MAX_RATE = 100.0  # Hz of trajectory time, for poses and wrench arrows

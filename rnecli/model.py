@@ -161,15 +161,21 @@ class RobotModel:
 
 def _topological_order(parent: np.ndarray) -> tuple[int, ...]:
     """Joint indices ordered parent before child, stable with respect to index order."""
+    # Depths by memoised upward walks, iteratively: a 1000-joint chain must not recurse (nor cost n²).
     n = parent.size
-    depth = np.zeros(n, dtype=int)
+    depth = np.full(n, -1, dtype=int)
     for i in range(n):
-        j, d = i, 0
-        while parent[j] >= 0:
-            j, d = parent[j], d + 1
-            if d > n:
+        path = []
+        j = i
+        while j >= 0 and depth[j] < 0:
+            path.append(j)
+            if len(path) > n:
                 raise ValueError("RobotModel.parent has a cycle")
-        depth[i] = d
+            j = int(parent[j])
+        d = -1 if j < 0 else int(depth[j])
+        for k in reversed(path):
+            d += 1
+            depth[k] = d
     return tuple(int(i) for i in np.argsort(depth, kind="stable"))
 
 
@@ -277,10 +283,11 @@ def build_model(description: RobotDescription) -> RobotModel:
     index_of = {j.name: i for i, j in enumerate(moving)}
     warnings: list[str] = []
     frames = _link_frames(description, child_joint, base, index_of)
-    parent, joint_rotation, joint_translation, axis = _joint_placements(moving, frames, warnings)
+    parent, joint_rotation, joint_translation, axis = _joint_placements(moving, frames, warnings, description.source)
     mass, com, inertia, base_mass = _merged_inertias(description.links, moving, frames, warnings)
     mimic_master, mimic_multiplier, mimic_offset = _mimic_map(moving, index_of, source)
     _limit_warnings(moving, warnings)
+    check_physical_ranges(moving, warnings, source)
     lower, upper = _position_limits(moving)
     return RobotModel(
         name=description.name, base_link=base, source=source,
@@ -346,30 +353,37 @@ def _link_frames(description: RobotDescription, child_joint: dict[str, JointSpec
     source = description.source
     placement: dict[str, Frame] = {base: Frame(-1, np.eye(3), np.zeros(3))}
 
-    def frame_of(link_name: str, depth: int = 0) -> Frame:
-        if link_name in placement:
-            return placement[link_name]
-        if depth > len(description.joints):
-            raise InputError(source, f"link '{link_name}'", "the joints form a cycle")
-        joint = child_joint[link_name]
-        if joint.kind != "fixed":
-            frame = Frame(index_of[joint.name], np.eye(3), np.zeros(3))
-        else:
-            up = frame_of(joint.parent, depth + 1)
-            rotation = up.rotation @ np.asarray(joint.origin_rotation, float)
-            translation = up.rotation @ np.asarray(joint.origin_translation, float) + up.translation
-            frame = Frame(up.body, rotation, translation)
-        placement[link_name] = frame
-        return frame
+    def frame_of(link_name: str) -> Frame:
+        # Iterative: walk up through fixed joints to a placed link, then place the links on the way
+        # down (1500 fixed joints listed child-first would exceed Python's recursion limit).
+        chain = []
+        while link_name not in placement:
+            if len(chain) > len(description.joints):
+                raise InputError(source, f"link '{link_name}'", "the joints form a cycle")
+            joint = child_joint[link_name]
+            chain.append((link_name, joint))
+            if joint.kind != "fixed":
+                break
+            link_name = joint.parent
+        for name, joint in reversed(chain):
+            if joint.kind != "fixed":
+                frame = Frame(index_of[joint.name], np.eye(3), np.zeros(3))
+            else:
+                up = placement[joint.parent]
+                rotation = up.rotation @ np.asarray(joint.origin_rotation, float)
+                translation = up.rotation @ np.asarray(joint.origin_translation, float) + up.translation
+                frame = Frame(up.body, rotation, translation)
+            placement[name] = frame
+        return placement[chain[0][0]] if chain else placement[link_name]
 
     for link in description.links:
         frame_of(link.name)
     return placement
 
 
-def _joint_placements(moving: list[JointSpec], frames: dict[str, Frame], warnings: list[str]):
+def _joint_placements(moving: list[JointSpec], frames: dict[str, Frame], warnings: list[str], source=None):
     """Each moving joint's parent body, joint frame in that body (origins composed through the fixed
-    joints above it) and unit axis; a zero-length axis is warned about and moves nothing."""
+    joints above it) and unit axis; a zero-length axis is an error (:class:`InputError`)."""
     n = len(moving)
     parent = np.full(n, -1, dtype=np.intp)
     joint_rotation = np.zeros((n, 3, 3))
@@ -383,8 +397,11 @@ def _joint_placements(moving: list[JointSpec], frames: dict[str, Frame], warning
         a = np.asarray(joint.axis, float)
         norm = np.linalg.norm(a)
         if not np.isfinite(norm) or norm < 1e-12:
-            warnings.append(f"joint '{joint.name}': zero-length axis; the joint moves nothing")
-            axis[i] = 0.0
+            # Not a warning: the joint's frame (axis along z) is undefined, so every torque of the
+            # model would be NaN. One finiteness rule: a model that can only give NaN is refused.
+            raise InputError(source, f"joint '{joint.name}'",
+                             f"zero-length axis {tuple(float(v) for v in a)}: the joint moves nothing and its "
+                             "torque is undefined (expected a non-zero axis, or make the joint fixed)")
         else:
             axis[i] = a / norm
     return parent, joint_rotation, joint_translation, axis
@@ -459,6 +476,26 @@ def _limit_warnings(moving: list[JointSpec], warnings: list[str]) -> None:
         for what, value in (("effort", joint.effort), ("velocity", joint.velocity)):
             if value == 0.0:
                 warnings.append(f"joint '{joint.name}': {what} limit is 0 (every motion exceeds it)")
+
+
+def check_physical_ranges(moving: list[JointSpec], warnings: list[str], source=None) -> None:
+    """Values outside their physical range. A negative effort, velocity or acceleration limit makes
+    every check against it meaningless (|τ| ≤ −5 never holds, yet a percentage of it reads 0): an
+    error. Lower > upper, negative damping, friction or armature give a model that computes but
+    is not physical (negative friction adds energy): a model warning, shown by ``info`` and every run."""
+    for joint in moving:
+        for what in ("effort", "velocity", "acceleration"):
+            value = getattr(joint, what)
+            if value < 0:
+                raise InputError(source, f"joint '{joint.name}'",
+                                 f"negative {what} limit {value:g} (expected a limit ≥ 0, or none)")
+        if joint.lower > joint.upper and not joints.is_unlimited(joint.kind):
+            warnings.append(f"joint '{joint.name}': lower position limit {joint.lower:g} is above the upper "
+                            f"limit {joint.upper:g} (every position is outside them)")
+        for what in ("damping", "friction", "armature"):
+            value = getattr(joint, what)
+            if value < 0:
+                warnings.append(f"joint '{joint.name}': negative {what} {value:g} (a physical value is ≥ 0)")
 
 
 def _position_limits(moving: list[JointSpec]):

@@ -19,3 +19,26 @@ def start_method() -> str | None:
     if "forkserver" in methods:
         return "forkserver"
     return None
+
+
+def die_with_parent(signum: int | None = None) -> None:
+    """In a worker process: have the kernel send ``signum`` (default SIGKILL) to this process when its
+    parent dies, however it dies (SIGKILL included, when no cleanup of the parent runs), so that no
+    worker outlives the run and keeps computing or writing (Linux ``prctl(PR_SET_PDEATHSIG)``; a
+    no-op elsewhere, where the workers' pipes to the parent closing is the only signal). If the
+    parent died before the call, this process exits now."""
+    import os
+    import signal
+
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL if signum is None else signum), 0, 0, 0)
+    except (OSError, AttributeError):  # no prctl (another libc): rely on the pipes
+        return
+    if os.getppid() == 1:  # the parent was gone before prctl: it cannot fire any more
+        os._exit(1)

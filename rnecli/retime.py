@@ -336,10 +336,23 @@ class PathProfile:
         return s, sd, u, q, qd, qdd
 
 
+def check_sample_count(samples: int, duration: float, dt: float, dof: int | None = None) -> None:
+    """Refuse, before allocating, an output of more than ``defaults.RETIME_MAX_SAMPLES`` samples
+    (a tiny ``--dt`` on a long path): the samples, their derivatives and the torques checked at
+    each are held in memory at once, ~``RETIME_BYTES_PER_SAMPLE`` bytes a sample."""
+    if samples <= defaults.RETIME_MAX_SAMPLES:
+        return
+    need = samples * defaults.RETIME_BYTES_PER_SAMPLE
+    raise InputError(None, "--dt", f"{dt:g} s over the {duration:.6g} s trajectory is {samples:,} samples, "
+                     f"which would need ~{need / 2**30:.1f} GiB of memory; the limit is "
+                     f"{defaults.RETIME_MAX_SAMPLES:,} samples: use a larger --dt")
+
+
 def sample_times(duration: float, dt: float) -> np.ndarray:
     """0, dt, 2dt, … and the duration itself (a last step shorter than dt; a sample within 1e-6·dt
     of the end is moved onto it)."""
     n = int(np.floor(duration / dt + 1e-6))
+    check_sample_count(n + 2, duration, dt)
     times = np.arange(n + 1) * dt
     if duration - times[-1] > 1e-6 * dt:
         times = np.append(times, duration)

@@ -19,6 +19,7 @@ import numpy as np
 
 from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
+from .io.atomic import OutputTransaction, check_writable
 from .loaders import load_robot
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
@@ -129,8 +130,17 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     t0 = t_end = None
     info = None
     writer = None
+    # The result and its sidecar are committed together (into the caller's transaction, if any).
+    transaction = OutputTransaction()
+    transaction.__enter__()
+    # Overflow in the kernel is not a warning with a kernel line number: every chunk's result is
+    # checked below, and a non-finite one is an error naming the sample (one finiteness rule).
+    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
+    errstate.__enter__()
     try:
+        check_writable(output_path)
         for chunk in torque_chunks(model, all_chunks(), options):
+            check_finite_result(chunk, samples, trajectory_path)
             if writer is None:
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
                 info = run_info(robot_path, Path(str(trajectory_path)).name, options,
@@ -154,14 +164,21 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
             t_end = chunk.trajectory.time[-1]
             for observer in observers:
                 observer.on_chunk(chunk)
+        # The first chunk exists (checked above), so the writer opened and the figures are set.
+        assert writer is not None and info is not None and t0 is not None and t_end is not None
+        opened_writer, writer = writer, None
+        opened_writer.__exit__(None, None, None)
+        write_metadata_sidecar(output_path, info.as_dict())
     except BaseException as error:
-        if writer is not None:
-            writer.__exit__(type(error), error, error.__traceback__)
+        errstate.__exit__(None, None, None)
+        try:
+            if writer is not None:
+                writer.__exit__(type(error), error, error.__traceback__)
+        finally:
+            transaction.__exit__(type(error), error, error.__traceback__)
         raise
-    # The first chunk exists (checked above), so the writer opened and the figures are set.
-    assert writer is not None and info is not None and t0 is not None and t_end is not None
-    writer.__exit__(None, None, None)
-    write_metadata_sidecar(output_path, info.as_dict())
+    errstate.__exit__(None, None, None)
+    transaction.__exit__(None, None, None)
     summary = RunSummary(output=str(output_path), samples=samples, duration=float(t_end - t0),
                          joint_names=model.independent_names, peak_abs_effort=peak.value, peak_time=peak.time,
                          info=info, elapsed=_time.perf_counter() - started)
@@ -174,6 +191,35 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     for observer in observers:
         observer.finish(summary)
     return summary
+
+
+def check_finite_result(chunk: TorqueChunk, first_sample: int, source) -> None:
+    """Raise :class:`InputError` unless every torque of ``chunk`` is finite: inputs whose magnitudes
+    overflow float64 in the dynamics (positions of 1e200, times of 1e308) give inf/NaN, which must
+    never be written and reported as a result. Cheap: one ``isfinite`` pass over τ per chunk.
+    ``first_sample``: the chunk's first sample's index in the run (a CSV row is that + 2)."""
+    tau = chunk.result.tau
+    finite = np.isfinite(tau)
+    if finite.all():
+        return
+    t = chunk.trajectory
+    k = int(np.flatnonzero(~finite.all(axis=1))[0])
+    sample = first_sample + k
+    where = f"row {sample + 2}" if str(source).lower().endswith(".csv") else f"sample {sample + 1}"
+    suspects = []
+    for name, values in (("time", t.time), ("position", t.position), ("velocity", t.velocity),
+                         ("acceleration", t.acceleration)):
+        if values is None:
+            continue
+        row = np.abs(np.atleast_1d(values[k]).astype(float))
+        big = np.flatnonzero(~np.isfinite(row) | (row > 1e100))
+        if big.size:
+            label = name if name == "time" else f"{name}/{t.joint_names[big[0]]}"
+            suspects.append(f"{label} = {float(np.atleast_1d(values[k])[big[0]]):.6g}")
+    cause = (f" ({', '.join(suspects)}: magnitudes that overflow float64)" if suspects
+             else " (the inputs' magnitudes overflow float64)")
+    raise InputError(str(source), f"{where}, t = {float(t.time[k]):.9g} s",
+                     f"the torques are not finite{cause}; expected values in a physical range")
 
 
 # ----- retime: a path of waypoints to a trajectory ------------------------------------------------
@@ -237,10 +283,11 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
     info = retime_record(robot_path, Path(str(path_file)).name, options, settings, duration=result.duration,
                          grid_size=result.grid_size, return_code=result.return_code, params=params)
     t = result.trajectory
-    with open_result_writer(output_path, model.independent_names, quantities=("position", "velocity", "acceleration"),
-                            metadata=info) as writer:
-        # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
-        writer.write({"time": t.time, "position": t.position, "velocity": t.velocity,
-                      "acceleration": t.acceleration, "effort": result.effort})
-    write_metadata_sidecar(output_path, info)
+    with OutputTransaction():  # the trajectory and its sidecar together, or neither
+        with open_result_writer(output_path, model.independent_names,
+                                quantities=("position", "velocity", "acceleration"), metadata=info) as writer:
+            # 'effort' (the torques the motion needs) is not a CSV column here; MCAP JointState carries it.
+            writer.write({"time": t.time, "position": t.position, "velocity": t.velocity,
+                          "acceleration": t.acceleration, "effort": result.effort})
+        write_metadata_sidecar(output_path, info)
     return RetimeRun(output=str(output_path), result=result, info=info, model=model, options=options)

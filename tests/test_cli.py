@@ -116,15 +116,16 @@ def test_info_lists_model_warnings(tmp_path):
 <link name="a"><inertial><mass value="1"/>
 <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.5"/></inertial></link>
 <link name="b"><inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
-<joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 0"/>
+<joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
 <limit lower="-1" upper="1" effort="0" velocity="1"/></joint>
 <joint name="j2" type="revolute"><parent link="a"/><child link="b"/>
 <limit lower="-1" upper="1" effort="1" velocity="0"/></joint>
 </robot>""")
     result = run("info", robot)
     assert result.exit_code == 0
-    assert "warnings (5):" in result.stdout
-    for text in ("triangle inequality", "zero-length axis", "effort limit is 0", "velocity limit is 0",
+    # (a zero-length axis was a sixth warning here; it is now an error: issue 15 item 4, tests/test_hostile.py)
+    assert "warnings (4):" in result.stdout
+    for text in ("triangle inequality", "effort limit is 0", "velocity limit is 0",
                  "'j2': the body it moves (link 'b') has no positive mass"):
         assert text in result.stdout
     assert "warnings: none" in run("info", ARM).stdout

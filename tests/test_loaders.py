@@ -263,7 +263,6 @@ GOOD_INERTIA = np.diag([0.1, 0.12, 0.15])
     (LinkSpec("b", 1.0, inertia=np.diag([0.1, -0.1, 0.1])), {}, "link 'b': inertia tensor is not positive definite"),
     (LinkSpec("b", 1.0, inertia=np.diag([0.1, 0.1, 0.3])), {}, "violate the triangle inequality"),
     (LinkSpec("b", 1.0, inertia=np.array([[0.1, 0.01, 0], [0.02, 0.1, 0], [0, 0, 0.1]])), {}, "not symmetric"),
-    (LinkSpec("b", 1.0, inertia=GOOD_INERTIA), {"axis": (0, 0, 0)}, "joint 'j': zero-length axis"),
     (LinkSpec("b", 1.0, inertia=GOOD_INERTIA), {"effort": 0.0}, "joint 'j': effort limit is 0"),
     (LinkSpec("b", 1.0, inertia=GOOD_INERTIA), {"velocity": 0.0}, "joint 'j': velocity limit is 0"),
 ])

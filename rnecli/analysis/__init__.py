@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from .accumulate import GAP_FACTOR, ReportAccumulator
 from .components import COMPONENTS, component_series, residual_series, torque_component
-from .friction import FrictionFit, friction_toml
+from .friction import FrictionFit, fit_warnings, friction_toml
 from .progress import ProgressObserver, estimate_rows
 from .report import (SCHEMA, SCHEMA_FILE, FrictionFitResult, JointReport, Report, ResidualReport, Violation,
                      violation_line)
 
 __all__ = ["COMPONENTS", "GAP_FACTOR", "SCHEMA", "SCHEMA_FILE", "FrictionFit", "FrictionFitResult", "JointReport",
            "ProgressObserver", "Report", "ReportAccumulator", "ResidualReport", "Violation", "component_series",
-           "estimate_rows", "friction_toml", "residual_series", "torque_component", "violation_line"]
+           "estimate_rows", "fit_warnings", "friction_toml", "residual_series", "torque_component", "violation_line"]

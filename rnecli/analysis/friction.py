@@ -148,8 +148,22 @@ def friction_toml(results: Sequence[FrictionFitResult], model: RobotModel, *, ro
                      f"{r.rms_after:.6g} {unit_c} with the fit")
         if r.note:
             lines.append(f"# {r.note}")
+        lines.extend(f"# warning: {w}" for w in fit_warnings([r]))
         lines.append("")
     return "\n".join(lines)
+
+
+def fit_warnings(results: Sequence[FrictionFitResult]) -> list[str]:
+    """A fitted damping or Coulomb friction below 0: not physical (it would add energy), usually a
+    sign of unmodelled effects or a measured effort of the other sign convention; one line each.
+    The value is still written (it is what the data say), and a model loaded with it warns too."""
+    out = []
+    for r in results:
+        for what, value in (("damping", r.damping), ("friction", r.friction)):
+            if value is not None and value < 0:
+                out.append(f"joint '{r.name}': the fitted {what} is negative ({value:.6g}): not physical; check the "
+                           "measured effort's sign and what the model leaves out")
+    return out
 
 
 def _toml_key(name: str) -> str:

@@ -5,13 +5,13 @@ heavy libraries are imported inside the command that needs them, so ``rnecli --h
 
 from __future__ import annotations
 
-import sys
-
 import click
 
 from .. import __version__
-from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INFEASIBLE, EXIT_INTERNAL, EXIT_INTERRUPTED,
-                      EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED, EXIT_USAGE, InfeasibleError, InputError)
+from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_CLUSTER, EXIT_HANGUP, EXIT_INFEASIBLE, EXIT_INTERNAL,
+                      EXIT_INTERRUPTED, EXIT_LIMIT_EXCEEDED, EXIT_OUTPUT, EXIT_SOME_FAILED, EXIT_TERMINATED,
+                      EXIT_USAGE, ClusterError, InfeasibleError, InputError, OutputError, Terminated)
+from .common import detach_stdout, exit_process, handle_signals, os_error_line
 from .batch import batch as batch_command
 from .info import info as info_command
 from .retime import retime_command
@@ -28,38 +28,72 @@ Exit statuses:
   {EXIT_LIMIT_EXCEEDED}  a limit was exceeded (with --fail-on-limit)
   {EXIT_INFEASIBLE}  no feasible time parameterisation (retime)
   {EXIT_SOME_FAILED}  batch: some inputs failed
+  {EXIT_OUTPUT}  cannot write an output (missing or read-only folder, disk full, permission, file-size
+     limit, closed standard output) or out of memory; nothing is left half-written
+  {EXIT_CLUSTER}  batch --scheduler: the Dask cluster cannot be reached
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C); no partial output is kept
+  {EXIT_HANGUP}/{EXIT_TERMINATED}  hung up (SIGHUP) / terminated (SIGTERM): as Ctrl-C
   {EXIT_BROKEN_PIPE}  standard output closed early (e.g. '-o - | head')"""
 
 
 class RnecliGroup(click.Group):
     """Maps library errors to one line on standard error and a distinct exit status."""
 
-    def invoke(self, ctx):
+    def __call__(self, *args, **kwargs):
+        """The console script (and ``python -m rnecli.cli``): run the command, then leave in order
+        (:func:`.common.exit_process`) instead of through the interpreter's finalisation, during
+        which native thread pools (pyarrow's) that are still alive could abort the process
+        ("terminate called without an active exception", status 134) after the right error line."""
         try:
-            return super().invoke(ctx)
+            status = self.main(*args, **kwargs)
+        except SystemExit as exit:
+            status = exit.code
+        exit_process(status)
+
+    def invoke(self, ctx):
+        from ..io.atomic import OutputTransaction
+
+        handle_signals()
+        try:
+            # Every output of the command (result, sidecar, report, fit, recording) is committed
+            # together when it ends, or none: also when it ends with a status it chose (ctx.exit(4)).
+            with OutputTransaction(commit_on=(click.exceptions.Exit,)):
+                return super().invoke(ctx)
         except InputError as error:
             click.echo(f"rnecli: error: {error}", err=True)
             ctx.exit(EXIT_BAD_INPUT)
         except InfeasibleError as error:
             click.echo(f"rnecli: infeasible: {error}", err=True)
             ctx.exit(EXIT_INFEASIBLE)
-        except KeyboardInterrupt:
+        except ClusterError as error:
+            click.echo(f"rnecli: error: {error}", err=True)
+            ctx.exit(EXIT_CLUSTER)
+        except KeyboardInterrupt as error:
+            what = "interrupted"
+            if isinstance(error, Terminated):
+                what = f"{'hung up' if error.signal_name == 'SIGHUP' else 'terminated'} ({error.signal_name})"
             if ctx.meta.get("rnecli.stdout_output"):  # what went to a pipe cannot be taken back
-                click.echo("rnecli: interrupted; the CSV on standard output is incomplete (no partial "
+                click.echo(f"rnecli: {what}; the CSV on standard output is incomplete (no partial "
                            "output file was kept)", err=True)
             else:
-                click.echo("rnecli: interrupted; no partial output was kept", err=True)
+                click.echo(f"rnecli: {what}; no partial output was kept", err=True)
+            if isinstance(error, Terminated):
+                import signal
+
+                ctx.exit(EXIT_HANGUP if error.signum == signal.SIGHUP else EXIT_TERMINATED)
             ctx.exit(EXIT_INTERRUPTED)
         except BrokenPipeError:
             # `-o - | head`: the reader stopped early, nothing is wrong with the input. Exit as a
             # process killed by SIGPIPE would (128 + 13), not with 1 (which means a bug here).
-            import os
-            try:
-                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error at exit
-            except (OSError, ValueError):
-                pass
+            detach_stdout()
             ctx.exit(EXIT_BROKEN_PIPE)
+        except (OutputError, OSError, MemoryError) as error:
+            # One mapping of operating-system and resource errors: a full disk, a read-only folder,
+            # a file-size or memory limit is no bug (status 1) and no bad input (3).
+            if isinstance(error, OutputError) and error.path == "-" or isinstance(error, OSError):
+                detach_stdout()  # no second flush error when the interpreter exits
+            click.echo(f"rnecli: error: {os_error_line(error)}", err=True)
+            ctx.exit(EXIT_OUTPUT)
 
 
 @click.group(cls=RnecliGroup, epilog=EXIT_STATUSES, context_settings={"help_option_names": ["-h", "--help"],

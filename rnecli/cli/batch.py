@@ -6,10 +6,10 @@ from __future__ import annotations
 import click
 
 from .. import defaults
-from ..errors import EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
+from ..errors import EXIT_CLUSTER, EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED
 from .common import warn_model
-from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_options, mcap_options, quiet_option,
-                      torque_model_options)
+from .options import (Analysis, FiniteFloatRange, McapInput, McapOutput, TorqueModel, analysis_options,
+                      mcap_options, quiet_option, torque_model_options)
 
 
 @click.command()
@@ -25,6 +25,10 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
               help="Run on an existing Dask distributed cluster (e.g. tcp://10.0.0.5:8786) instead of local "
                    "processes; needs pip install 'rnecli[dask]'. Inputs and outputs must be paths (or URLs) "
                    "the workers can reach.")
+@click.option("--scheduler-timeout", type=FiniteFloatRange(min=0, min_open=True), default=defaults.SCHEDULER_TIMEOUT,
+              show_default=True, metavar="SECONDS",
+              help="How long to try reaching the --scheduler before giving up (exit status "
+                   f"{EXIT_CLUSTER}): a refused connection, a listener that never answers, another protocol.")
 @click.option("--skip-existing", is_flag=True,
               help="Leave out inputs whose result is newer than the input, the robot file and the params file.")
 @torque_model_options()
@@ -32,7 +36,7 @@ from .options import (Analysis, McapInput, McapOutput, TorqueModel, analysis_opt
 @mcap_options(batch=True)
 @quiet_option("Print only failures (and no progress).")
 @click.pass_context
-def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_existing, quiet,
+def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, scheduler_timeout, skip_existing, quiet,
           **_):  # the torque model, analysis and MCAP values: read back as the groups' objects
     """Joint torques of ROBOT along each of many trajectory files, in parallel.
 
@@ -54,11 +58,9 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
     Exit statuses: 0 all done; 6 some inputs failed (bad input); 4 a limit was exceeded with
     --fail-on-limit (and none failed); 1 an internal error on some input; 2 bad command line;
     3 the batch cannot start (bad robot file, unknown --wrench link, an input pattern that
-    matches nothing, clashing output names); 130 interrupted (Ctrl-C or SIGTERM).
+    matches nothing, clashing output names); 7 DIR cannot be written; 8 the --scheduler
+    cannot be reached; 130 interrupted (Ctrl-C), 143 SIGTERM, 129 SIGHUP.
     """
-    import signal
-    import threading
-
     from .. import batch as batch_lib
     from ..io import RESULT_FORMATS
 
@@ -90,18 +92,12 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, skip_e
                              extension=extension, read_options={".mcap": mcap_read} if mcap_read else {},
                              writer_options=writer_options, analysis=analysis.settings())
     progress = batch_lib.Progress(len(files), enabled=None if not quiet else False)
-    # A SIGTERM (a CI job's timeout, `kill`) stops the batch as Ctrl-C does: workers stopped, no partial files.
-    def terminated(signum, frame):
-        raise KeyboardInterrupt
-
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, terminated) if main_thread else None
+    # A SIGTERM or SIGHUP (a CI job's timeout, `kill`) stops the batch as Ctrl-C does (workers stopped, no
+    # partial files): the CLI's handler raises Terminated, a KeyboardInterrupt (cli.common.handle_signals).
     try:
         outcome = batch_lib.run_batch(job, files, workers=jobs, scheduler=scheduler, skip_existing=skip_existing,
-                                      on_result=progress.update)
+                                      on_result=progress.update, scheduler_timeout=scheduler_timeout)
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
         progress.close()
     shown = outcome.results if not quiet else [r for r in outcome.results if r.status == batch_lib.FAILED]
     if shown:

@@ -40,7 +40,37 @@ if TYPE_CHECKING:
 Decorator = Callable[[Callable], Callable]
 G = TypeVar("G", bound="OptionGroup")
 
-_POSITIVE = click.FloatRange(min=0, min_open=True)
+
+
+class FiniteFloat(click.types.FloatParamType):
+    """A float option value that must be finite: ``nan``/``inf`` parse as floats, but no gravity, load,
+    margin or step is meaningful as one, and would only give NaN torques reported as a result."""
+
+    name = "finite float"
+
+    def convert(self, value, param, ctx):
+        import math
+
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"expected a finite number, got {value!r}", param, ctx)
+        return number
+
+
+class FiniteFloatRange(click.FloatRange):
+    """:class:`click.FloatRange` refusing NaN (which compares false with every bound) and infinity."""
+
+    def convert(self, value, param, ctx):
+        import math
+
+        number = click.types.FloatParamType.convert(self, value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"expected a finite number, got {value!r}", param, ctx)
+        return super().convert(value, param, ctx)
+
+
+FINITE = FiniteFloat()
+_POSITIVE = FiniteFloatRange(min=0, min_open=True)
 _NOT_GIVEN = (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP)
 
 
@@ -142,10 +172,10 @@ class TorqueModel(OptionGroup):
 def torque_model_options(*, path: bool = False) -> Decorator:
     """--gravity … --default-position. ``path``: for ``retime``, whose input is a path of positions
     (no derivatives to estimate, no reaction wrenches to write), with its own wording."""
-    gravity = click.option("--gravity", nargs=3, type=float, default=defaults.GRAVITY, show_default=True,
+    gravity = click.option("--gravity", nargs=3, type=FINITE, default=defaults.GRAVITY, show_default=True,
                            metavar="GX GY GZ", help="Gravity in the base frame, m/s².")
     wrench = click.option("--wrench", "wrench_values", multiple=True, nargs=7,
-                          type=(str, float, float, float, float, float, float), metavar="LINK FX FY FZ MX MY MZ",
+                          type=(str, FINITE, FINITE, FINITE, FINITE, FINITE, FINITE), metavar="LINK FX FY FZ MX MY MZ",
                           help="A constant load that LINK exerts on its environment (N, N·m; link frame, moment "
                                "about the link origin). Repeatable.")
     friction = click.option(
@@ -191,6 +221,8 @@ def parse_default_positions(values) -> dict[str, float]:
             out[name] = float(number)
         except ValueError:
             raise click.BadParameter(f"expected JOINT=VALUE, got {item!r}", param_hint="--default-position") from None
+        if out[name] != out[name] or out[name] in (float("inf"), float("-inf")):
+            raise click.BadParameter(f"expected a finite VALUE, got {item!r}", param_hint="--default-position")
     return out
 
 
@@ -261,7 +293,7 @@ def mcap_options(*, batch: bool = False) -> Decorator:
         help="MCAP inputs cut off or damaged: use the messages before the damage (as torques --salvage)." if batch
         else "MCAP input cut off or damaged: process the messages before the damage instead of failing.")
     reorder_window = click.option(
-        "--reorder-window", type=click.FloatRange(min=0), default=defaults.REORDER_WINDOW, show_default=True,
+        "--reorder-window", type=FiniteFloatRange(min=0), default=defaults.REORDER_WINDOW, show_default=True,
         metavar="SECONDS",
         help="MCAP inputs: how far out of order messages may be (as torques --reorder-window)." if batch else
              "MCAP input: messages are sorted by time within this much stamp time (memory grows with it); one "
@@ -328,11 +360,11 @@ def retime_limit_options() -> Decorator:
                           "from the constraint but included in the reported torques."),
         click.option("--dt", type=_POSITIVE, default=defaults.RETIME_DT, show_default=True,
                      help="Output sample period, s (the last step, onto the end of the path, may be shorter)."),
-        click.option("--start-velocity", type=click.FloatRange(0, 1), default=defaults.START_VELOCITY,
+        click.option("--start-velocity", type=FiniteFloatRange(0, 1), default=defaults.START_VELOCITY,
                      show_default=True,
                      help="Path speed at the start as a fraction in [0, 1] of the fastest the velocity limits "
                           "allow there (0: start at rest)."),
-        click.option("--end-velocity", type=click.FloatRange(0, 1), default=defaults.END_VELOCITY, show_default=True,
+        click.option("--end-velocity", type=FiniteFloatRange(0, 1), default=defaults.END_VELOCITY, show_default=True,
                      help="Path speed at the end, as --start-velocity (0: stop at rest)."),
     )
 
@@ -384,7 +416,7 @@ def rerun_options() -> Decorator:
                      help="Stream the recording to a newly started Rerun viewer (needs a display)."),
         click.option("--rerun-wrenches", is_flag=True,
                      help="Draw each joint's reaction force and moment as arrows in the recording."),
-        click.option("--rerun-max-rate", type=click.FloatRange(min=0.0, min_open=True), default=defaults.RERUN_MAX_RATE,
+        click.option("--rerun-max-rate", type=FiniteFloatRange(min=0.0, min_open=True), default=defaults.RERUN_MAX_RATE,
                      show_default=True, metavar="HZ",
                      help="Robot poses (and wrench arrows) per second of trajectory time in the recording."),
         click.option("--rerun-decimate", type=click.IntRange(min=1), default=defaults.RERUN_DECIMATE,
@@ -426,10 +458,11 @@ class Analysis(OptionGroup):
                                                 ("--fit-friction", self.fit_friction_path)) if path == "-"]
         if len(stdout_users) > 1:
             raise click.UsageError(f"{' and '.join(stdout_users)} cannot both write to standard output ('-')")
-        for option, path in (("--report", self.report_path), ("--fit-friction", self.fit_friction_path)):
-            folder = Path(path).parent if path and path != "-" else None
-            if folder is not None and not folder.is_dir():
-                raise click.BadParameter(f"folder '{folder}' does not exist", param_hint=option)
+        from ..io.atomic import check_writable
+
+        for path in (self.report_path, self.fit_friction_path):
+            if path and path != "-":
+                check_writable(Path(path))  # missing folder: bad input (3), as for -o; read-only: 7
 
 
 def analysis_options(*, batch: bool = False) -> Decorator:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from .common import refuse_overwriting, sidecar, warn_model
+from .common import check_writable_outputs, refuse_overwriting, sidecar, warn_model
 from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_option, rerun_options,
                       retime_limit_options, torque_model_options)
 
@@ -56,8 +56,9 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
     started = time.perf_counter()
     model_options, limits, rerun = TorqueModel.from_params(ctx), RetimeLimits.from_params(ctx), Rerun.from_params(ctx)
     ctx.meta["rnecli.stdout_output"] = output == "-"
-    refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path})
+    outputs = {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path}
+    refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params}, outputs)
+    check_writable_outputs(outputs)  # before retiming, which may take long
     model = load_robot(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import click
 
 from ..errors import EXIT_LIMIT_EXCEEDED
-from .common import refuse_overwriting, sidecar, warn_model
+from .common import check_writable_outputs, refuse_overwriting, sidecar, warn_model
 from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
                       analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
                       rerun_options, retime_limit_options, torque_model_options)
@@ -78,9 +78,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     mcap_in, mcap_out = McapInput.from_params(ctx), McapOutput.from_params(ctx)
     rerun, analysis, performance = Rerun.from_params(ctx), Analysis.from_params(ctx), Performance.from_params(ctx)
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
-    refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
-                        "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path})
+    outputs = {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
+               "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path}
+    refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params}, outputs)
     model = load_robot(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
@@ -100,6 +100,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         chunks = [result.trajectory]
         options = retimed_options(options)  # the retimed trajectory is in model units, with its exact q̇ and q̈
     analysis.check_outputs(output)
+    check_writable_outputs(outputs)
     session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
                              fit_friction=analysis.fit_friction_path is not None,
                              progress=performance.show_progress(quiet))
@@ -135,6 +136,11 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     report = session.report()
     if not quiet:
         click.echo(report.format(analysis.report_format), err=True)
+        if report.friction_fit:
+            from ..analysis import fit_warnings
+
+            for warning in fit_warnings(report.friction_fit):
+                click.echo(f"rnecli: warning: --fit-friction: {warning}", err=True)
     session.write(report_path=analysis.report_path, fit_path=analysis.fit_friction_path, robot=robot,
                   trajectory=trajectory)
     if analysis.fail_on_limit and not report.passed:

@@ -22,7 +22,9 @@ is bit-identical to ``threads = 1``.
 
 Workers are started with ``fork`` when this process runs a single thread (cheap, nothing to import),
 otherwise from the ``forkserver`` (forking a multi-threaded process can deadlock the child). They
-are daemonic, ignore Ctrl-C (the parent handles it), exit when their pipe closes (parent gone), and
+are daemonic, ignore Ctrl-C (the parent handles it), exit when their pipe closes or the parent dies
+(``PR_SET_PDEATHSIG`` on Linux, also after a SIGKILL of the parent; the resource tracker then
+unlinks the shared memory), and
 are stopped and joined at interpreter exit (no zombies). A worker that dies or fails makes the call
 raise :class:`WorkerError` naming it; the pool is then discarded and the next call starts a new one.
 
@@ -40,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from ..processes import start_method
+from ..processes import die_with_parent, start_method
 from .blocks import run_blocks
 from .plan import Plan
 from .recursion import kernel
@@ -86,6 +88,13 @@ def _worker_main(conn) -> None:
     from multiprocessing import shared_memory
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A forked worker inherits the CLI's SIGTERM/SIGHUP handlers (which raise to clean up the
+    # parent's outputs): a worker has none; it just stops. It also stops when the parent dies, even
+    # by SIGKILL (its pipe may not close: a forked worker holds copies of the parent's ends).
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
+    die_with_parent()
     plans: dict = {}  # token → Plan (insertion order = age)
     shm = None
     workspaces: queue.SimpleQueue = queue.SimpleQueue()

@@ -1,65 +1,220 @@
 """Output files that appear whole or not at all: write to a temporary name in the same folder, then rename.
 
 The one implementation of that rule in rnecli. The temporary file is made beside the target (the
-same file system, so the final rename is atomic), named ``.<target name>.<random>.partial`` (what
-the batch runner cleans up after a killed worker). On success it gets the permissions a newly
-created file would have (``0o666`` less the umask; ``mkstemp`` makes it ``0o600``) and is renamed
-over the target; on failure it is removed. Two ways in:
+same file system, so the final rename is atomic), named ``.<target name>.<pid>-<random>.partial``
+(recognisable: the batch runner and the next run on the same output remove those whose process is
+gone). A temporary is renamed over its target only after every write, the flush and the close have
+succeeded (and ``fsync`` where the output is promised durable, e.g. batch results that
+``--skip-existing`` trusts); on any failure it is removed and the target is left as it was. It gets
+the permissions a newly created file would have (``0o666`` less the umask; ``mkstemp`` makes it
+``0o600``). Ways in:
 
 * :class:`AtomicOutput` — a binary file handle (or standard output for ``-``), for writers that write bytes;
-* :class:`AtomicPath` — a temporary *name*, for a library that opens the file itself (rerun's ``FileSink``).
+* :class:`AtomicPath` — a temporary *name*, for a library that opens the file itself (rerun's ``FileSink``);
+* :class:`OutputTransaction` — every output of one run (result, sidecar, report, fit, recording)
+  committed together at its end, or none: while one is active (``with OutputTransaction():``), a
+  finished :class:`AtomicOutput` / :class:`AtomicPath` is not renamed at once but handed to it.
+  Transactions nest: an inner one commits into the outer one (``independent=True``: on its own, as a
+  batch file's outputs are, so that a finished file stays finished).
+
+Operating-system errors met while writing (a full disk, a read-only file system, a file-size limit, a
+closed standard output) are raised as :class:`rnecli.errors.OutputError`, one line naming the file.
 """
 
 from __future__ import annotations
 
+import contextvars
+import errno
 import os
+import re
+import sys
 import tempfile
 from pathlib import Path
 from typing import IO
 
-from ..errors import InputError
+from ..errors import InputError, OutputError, output_error
+
+_active: contextvars.ContextVar[OutputTransaction | None] = contextvars.ContextVar("rnecli_output_transaction",
+                                                                                   default=None)
+
+
+class OutputTransaction:
+    """The outputs of one run, committed together (in the order they finished) or discarded together.
+
+    ``with OutputTransaction():`` commits on a clean exit (and on an exception of a type in
+    ``commit_on``, e.g. click's ``Exit`` carrying a status the run decided on) and discards otherwise.
+    ``durable``: every output is ``fsync``-ed before it is renamed (and the folder after).
+    """
+
+    def __init__(self, *, independent: bool = False, durable: bool = False, commit_on: tuple = ()) -> None:
+        self.independent = independent
+        self.durable = durable
+        self.commit_on = tuple(commit_on)
+        self._entries: list[tuple[Path, Path]] = []  # (temporary, target)
+        self._parent: OutputTransaction | None = None
+        self._token: contextvars.Token | None = None
+
+    def add(self, temporary: Path, target: Path) -> None:
+        """A finished temporary file (written, flushed, closed) to be renamed to ``target`` at commit."""
+        self._entries.append((Path(temporary), Path(target)))
+
+    def commit(self) -> None:
+        """Rename every temporary over its target (into the outer transaction when nested)."""
+        entries, self._entries = self._entries, []
+        if self._parent is not None and not self.independent:
+            self._parent._entries.extend(entries)
+            return
+        for k, (temporary, target) in enumerate(entries):
+            try:
+                _move_into_place(temporary, target)
+            except OSError as error:
+                for rest, _ in entries[k:]:
+                    _unlink(rest)
+                raise output_error(target, error) from None
+        if self.durable:
+            for directory in {target.parent for _, target in entries}:
+                _fsync_directory(directory)
+
+    def discard(self) -> None:
+        """Remove every temporary; no target is touched."""
+        entries, self._entries = self._entries, []
+        for temporary, _ in entries:
+            _unlink(temporary)
+
+    def __enter__(self) -> OutputTransaction:
+        self._parent = _active.get()
+        self._token = _active.set(self)
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        assert self._token is not None, "OutputTransaction: __exit__ without __enter__"
+        _active.reset(self._token)
+        self._token = None
+        if exc_type is None or (self.commit_on and issubclass(exc_type, self.commit_on)):
+            self.commit()
+        else:
+            self.discard()
+        return False
+
+
+def active_transaction() -> OutputTransaction | None:
+    """The transaction the outputs being written now join, if any."""
+    return _active.get()
+
+
+class _GuardedFile:
+    """A binary file whose ``OSError``s (``BrokenPipeError`` aside: a reader that stopped is not a
+    failure to write) become :class:`OutputError` naming the output."""
+
+    def __init__(self, raw, name: str) -> None:
+        self._raw = raw
+        self._name = name
+
+    def write(self, data) -> int:
+        try:
+            return self._raw.write(data)
+        except BrokenPipeError:
+            raise
+        except (OSError, ValueError) as error:  # ValueError: written after the file was closed
+            raise _as_output_error(self._name, error) from None
+
+    def flush(self) -> None:
+        try:
+            self._raw.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            raise output_error(self._name, error) from None
+
+    def close(self) -> None:
+        try:
+            self._raw.close()
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            raise output_error(self._name, error) from None
+
+    def __getattr__(self, name):  # tell, fileno, closed, ... as the file has them
+        return getattr(self._raw, name)
 
 
 class AtomicOutput:
     """``with AtomicOutput(path) as handle:`` — a binary file handle on a temporary file beside
-    ``path``; on a clean exit it is renamed to ``path``, on an exception it is removed.
+    ``path``; on a clean exit it is flushed, closed (fsync-ed when ``durable``) and renamed to
+    ``path`` (or handed to the active :class:`OutputTransaction`); on an exception, or when any of
+    that fails, it is removed and ``path`` is untouched.
 
-    ``path == "-"`` writes to standard output instead (nothing to rename).
+    ``path == "-"`` writes to standard output instead (nothing to rename). ``independent``: rename
+    at once even within a transaction (e.g. batch's ``report.json``, written also on the way out of
+    an interrupted batch).
     """
 
-    def __init__(self, path) -> None:
+    def __init__(self, path, *, durable: bool | None = None, independent: bool = False) -> None:
         self.path = path
         self.temporary: Path | None = None
         self.handle: IO[bytes] | None = None
+        self.durable = durable
+        self.independent = independent
 
     def __enter__(self) -> IO[bytes]:
         if str(self.path) == "-":
-            import sys
-            self.handle = sys.stdout.buffer
-            return self.handle
+            stdout = sys.stdout
+            if stdout is None or getattr(stdout, "buffer", None) is None:  # `-o - >&-`
+                raise OutputError("-", "standard output is closed")
+            self.handle = _GuardedFile(stdout.buffer, "-")  # type: ignore[assignment]
+            return self.handle  # type: ignore[return-value]
         fd, self.temporary = _temporary_beside(Path(self.path))
-        self.handle = os.fdopen(fd, "wb")
-        return self.handle
+        self.handle = _GuardedFile(os.fdopen(fd, "wb"), str(self.path))  # type: ignore[assignment]
+        return self.handle  # type: ignore[return-value]
 
     def __exit__(self, exc_type, exc, tb):
         assert self.handle is not None, "AtomicOutput: __exit__ without __enter__"
         if self.temporary is None:
-            self.handle.flush()
+            if exc_type is None:
+                self.handle.flush()
+            return False
+        transaction = None if self.independent else _active.get()
+        if exc_type is not None:
+            try:
+                self.handle.close()
+            except (OSError, OutputError):
+                pass  # the run already failed; the temporary goes either way
+            _unlink(self.temporary)
             return False
         try:
+            # Why each step before the rename: a failed flush or close (disk full, quota, file-size
+            # limit) means the temporary is short; renaming it would replace a good output with it.
+            self.handle.flush()
+            durable = self.durable if self.durable is not None else (transaction is not None and transaction.durable)
+            if durable:
+                try:
+                    os.fsync(self.handle.fileno())
+                except OSError as error:
+                    raise output_error(self.path, error) from None
             self.handle.close()
-        finally:
-            if exc_type is None:
-                _move_into_place(self.temporary, self.path)
-            else:
-                self.temporary.unlink(missing_ok=True)
+        except BaseException:
+            try:
+                self.handle.close()
+            except (OSError, OutputError):
+                pass
+            _unlink(self.temporary)
+            raise
+        if transaction is not None:
+            transaction.add(self.temporary, Path(self.path))
+            return False
+        try:
+            _move_into_place(self.temporary, self.path)
+        except OSError as error:
+            _unlink(self.temporary)
+            raise output_error(self.path, error) from None
         return False
 
 
 class AtomicPath:
     """A temporary file beside ``target`` (created empty at once) whose *name*, ``self.path``, is
-    handed to a library that writes by name. ``commit()`` moves it into place at ``target``;
-    ``discard()`` removes it; whichever comes first wins, later calls do nothing.
+    handed to a library that writes by name. ``commit()`` moves it into place at ``target`` (or hands
+    it to the active :class:`OutputTransaction`); ``discard()`` removes it; whichever comes first
+    wins, later calls do nothing. The library must have closed the file before ``commit()``.
 
     Its lifetime may span several calls (the Rerun recorder opens it when made and commits it when
     the run finishes); as a context manager it commits on a clean exit and discards on an exception::
@@ -76,15 +231,24 @@ class AtomicPath:
 
     def commit(self) -> None:
         """Rename the temporary file over ``target`` (with the permissions of a new file)."""
-        if not self._settled:
-            self._settled = True
+        if self._settled:
+            return
+        self._settled = True
+        transaction = _active.get()
+        if transaction is not None:
+            transaction.add(self.path, self.target)
+            return
+        try:
             _move_into_place(self.path, self.target)
+        except OSError as error:
+            _unlink(self.path)
+            raise output_error(self.target, error) from None
 
     def discard(self) -> None:
         """Remove the temporary file; nothing is left at ``target``."""
         if not self._settled:
             self._settled = True
-            self.path.unlink(missing_ok=True)
+            _unlink(self.path)
 
     def __enter__(self) -> AtomicPath:
         return self
@@ -97,19 +261,116 @@ class AtomicPath:
         return False
 
 
+def check_writable(target) -> None:
+    """Refuse now, before any work, an output whose folder cannot take it: the folder is missing,
+    is not a folder, is read-only or not writable (tried for real: a probe temporary file is made
+    and removed, since permission bits say nothing about a read-only mount or for root), or
+    ``target`` itself is a folder. Also removes stale temporaries of ``target``
+    (:func:`remove_stale_temporaries`). ``-`` (standard output) is checked to be open."""
+    if str(target) == "-":
+        if sys.stdout is None or getattr(sys.stdout, "buffer", None) is None:
+            raise OutputError("-", "standard output is closed")
+        return
+    target = Path(str(target))
+    if target.is_dir():
+        raise InputError(str(target), None, "cannot write: is a folder (expected a file name)")
+    fd, probe = _temporary_beside(target)
+    os.close(fd)
+    _unlink(probe)
+    remove_stale_temporaries(target)
+
+
+def remove_stale_temporaries(target) -> list[Path]:
+    """Remove the temporaries of ``target`` left by a killed run (SIGKILL, power loss): those whose
+    writer process no longer exists (a live one may be a concurrent run's). Returns what was removed."""
+    target = Path(str(target))
+    directory = target.parent if str(target.parent) else Path(".")
+    prefix = f".{target.name}."
+    removed = []
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return removed
+    for name in names:
+        if not (name.startswith(prefix) and name.endswith(".partial")):
+            continue
+        match = _PID.match(name[len(prefix):])
+        if match is not None and _alive(int(match.group(1))):
+            continue
+        path = directory / name
+        if _unlink(path):
+            removed.append(path)
+    return removed
+
+
+_PID = re.compile(r"(\d+)-")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
 def _temporary_beside(target: Path) -> tuple[int, Path]:
     """A new, empty temporary file in ``target``'s folder: (open descriptor, its path)."""
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
-        raise InputError(str(target), None, f"cannot write: folder '{directory}' does not exist")
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=directory)
+        # A folder that is not there is a mistyped command line (bad input, status 3, as a missing
+        # input file is); one that is there but refuses the file is the OS's (OutputError, status 7).
+        what = "is not a folder" if directory.exists() else "does not exist"
+        raise InputError(str(target), None, f"cannot write: folder '{directory}' {what}")
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}-", suffix=".partial", dir=directory)
+    except OSError as error:
+        raise OutputError(target, f"{_reason(error)} in folder '{directory}'") from None
     return fd, Path(name)
+
+
+def _reason(error: OSError) -> str:
+    from ..errors import os_reason
+
+    return os_reason(error)
+
+
+def _as_output_error(name: str, error: Exception) -> OutputError:
+    if isinstance(error, OSError):
+        return output_error(name, error)
+    return OutputError(name, f"the file was closed ({error})")
 
 
 def _move_into_place(temporary: Path, target) -> None:
     # mkstemp made the file 0o600; the output should have the permissions any new file would get.
     os.chmod(temporary, 0o666 & ~_umask())
     os.replace(temporary, target)
+
+
+def _fsync_directory(directory: Path) -> None:
+    try:
+        fd = os.open(directory if str(directory) else ".", os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError as error:
+        if error.errno not in (errno.EINVAL, errno.EBADF):  # not every file system can fsync a folder
+            raise
+    finally:
+        os.close(fd)
+
+
+def _unlink(path: Path) -> bool:
+    try:
+        os.unlink(path)
+        return True
+    except OSError:
+        return False
 
 
 def _umask() -> int:

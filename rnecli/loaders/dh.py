@@ -64,10 +64,17 @@ def _rx(alpha):
     return rot_x(alpha), np.zeros(3)
 
 
+_TOP_KEYS = {"name", "convention", "joint"}
+
+
 def read_dh(path) -> RobotDescription:
     """Read a DH TOML robot file into a :class:`RobotDescription`."""
     source = str(path)
     data = read_toml(path)
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:  # a typo ('conventon') would silently give the standard convention
+        raise InputError(source, f"top level, field '{unknown[0]}'",
+                         f"unknown (expected one of {', '.join(sorted(_TOP_KEYS))}, and [[joint]] tables)")
     convention = data.get("convention", "standard")
     if convention not in ("standard", "modified"):
         raise InputError(source, "field 'convention'", f"expected 'standard' or 'modified', got {convention!r}")

@@ -55,6 +55,10 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
     joints = {j.name: j for j in description.joints}
     links = {link.name: link for link in description.links}
     default_acceleration = number(source, "top level", data, "acceleration", None, finite=False)
+    if default_acceleration is not None and default_acceleration <= 0:
+        # Not "infeasible" later: no motion can meet a limit ≤ 0; the file is what is wrong.
+        raise InputError(source, "top level, field 'acceleration'",
+                         f"expected an acceleration limit > 0, got {default_acceleration:g}")
 
     new_joints = []
     joint_tables = _table(source, data, "joint")
@@ -75,6 +79,10 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
         # Limits may be ±inf (no limit); damping, friction and armature must be finite.
         changes: dict[str, Any] = {
             key: number(source, where, table, key, finite=key in ("damping", "friction", "armature")) for key in table}
+        for key in ("effort", "velocity", "acceleration"):
+            if key in changes and changes[key] < 0:  # named here, in the file that says it (see check_physical_ranges)
+                raise InputError(source, f"{where}, field '{key}'",
+                                 f"expected a limit ≥ 0 (or inf for none), got {changes[key]:g}")
         if "acceleration" not in changes and default_acceleration is not None and joint.kind != "fixed" \
                 and not np.isfinite(joint.acceleration):
             changes["acceleration"] = default_acceleration

@@ -15,11 +15,20 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 def read_toml(path) -> dict:
     try:
         with open(path, "rb") as handle:
-            return tomllib.load(handle)
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(str(path), None, f"malformed TOML: {error}") from None
+            data = handle.read()
     except OSError as error:
         raise InputError(str(path), None, f"cannot read: {error.strerror}") from None
+    # tomllib decodes the whole file as UTF-8 and raises UnicodeDecodeError (a traceback) on a binary
+    # or Latin-1 file: decode here, so the line can say where the first bad byte is.
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise InputError(str(path), None, f"not UTF-8 text at byte {error.start} (0x{data[error.start]:02x}); "
+                         "expected a TOML file") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(str(path), None, f"malformed TOML: {error}") from None
 
 
 def number(source, where, table, key, default=None, *, required=False, finite=True) -> float:

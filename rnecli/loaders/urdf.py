@@ -187,6 +187,8 @@ def read_urdf(path) -> RobotDescription:
 
     source = str(path)
     root = parse_urdf_xml(path)
+    if not root.get("name"):  # yourdfpy would fail with "KeyError: 'name'"
+        raise InputError(source, "<robot>", "missing attribute 'name' (expected <robot name=\"...\">)")
     for element in root.findall("link"):
         _check_link(source, element)
     for element in root.findall("joint"):

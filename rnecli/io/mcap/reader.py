@@ -319,7 +319,8 @@ class _Merger:
             if name != "effort" and conflict.any():
                 g, j = np.argwhere(conflict)[0]
                 raise InputError(self.source, f"time stamp {rows.time[starts[g]]} ns, joint '{self.joints[j]}'",
-                                 f"two messages give different {name}s ({low[g, j]!r} and {high[g, j]!r}) at the "
+                                 f"two messages give different {name}s ({float(low[g, j])!r} and "
+                                 f"{float(high[g, j])!r}) at the "
                                  "same time stamp; if the stamps are not unique, try --time-source log")
             merged.append(high)
         has = [np.logical_or.reduceat(getattr(rows, f), starts, axis=0)
