@@ -556,6 +556,30 @@ def _absolute_job(job: BatchJob) -> BatchJob:
     return replace(job, robot=_absolute(job.robot), params=_absolute(job.params), output_dir=_absolute(job.output_dir))
 
 
+def _probe_tcp(address: str, timeout: float, where: str) -> None:
+    """A plain TCP connection first, for a ``tcp://host:port`` address: a refused or unroutable
+    one is said at once (Dask retries it until its timeout, then words it vaguely)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not str(address).startswith("tcp://"):
+        return
+    try:
+        parts = urlsplit(str(address))
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return
+    if not host or not port:
+        return
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except socket.timeout:
+        raise ClusterError(f"cannot reach the {where}: no connection in {timeout:g} s "
+                           "(--scheduler-timeout sets the wait)") from None
+    except OSError as error:
+        raise ClusterError(f"cannot reach the {where}: {error.strerror or error}") from None
+
+
 def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S):
     """A ``distributed.Client`` on the scheduler at ``address``, or :class:`ClusterError` within
     ``timeout`` seconds (plus a fraction of a second) whatever the address does: refuses the
@@ -568,9 +592,10 @@ def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S):
     import dask
     from distributed import Client
 
+    where = f"Dask scheduler at {address}"
+    _probe_tcp(address, timeout, where)
     outcome: dict = {}
-    settings = {"distributed.comm.timeouts.connect": f"{timeout}s",
-                "distributed.comm.timeouts.tcp": f"{timeout}s"}
+    settings = {"distributed.comm.timeouts.connect": f"{timeout}s"}
 
     def connect():
         try:
@@ -582,11 +607,10 @@ def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S):
     thread = threading.Thread(target=connect, name="rnecli-dask-connect", daemon=True)
     thread.start()
     thread.join(timeout + 1.0)
-    where = f"Dask scheduler at {address}"
     if "client" in outcome:
         return outcome["client"]
     error = outcome.get("error")
-    if error is None:
+    if error is None or isinstance(error, (TimeoutError, OSError)) and "timeout" in str(error).lower().replace(" ", ""):
         raise ClusterError(f"cannot reach the {where}: no answer in {timeout:g} s (is it a Dask scheduler? "
                            "--scheduler-timeout sets the wait)")
     if isinstance(error, MemoryError):  # a length read from a peer that is no Dask scheduler

@@ -197,29 +197,39 @@ def check_finite_result(chunk: TorqueChunk, first_sample: int, source) -> None:
     """Raise :class:`InputError` unless every torque of ``chunk`` is finite: inputs whose magnitudes
     overflow float64 in the dynamics (positions of 1e200, times of 1e308) give inf/NaN, which must
     never be written and reported as a result. Cheap: one ``isfinite`` pass over τ per chunk.
-    ``first_sample``: the chunk's first sample's index in the run (a CSV row is that + 2)."""
+    ``first_sample``: the chunk's first sample's index in the run (a CSV row is that + 2).
+
+    The error names the input value to blame when there is one (a huge time or position, maybe a
+    neighbour of the bad sample: derivatives spread it), else the bad sample and its derivatives."""
     tau = chunk.result.tau
     finite = np.isfinite(tau)
     if finite.all():
         return
     t = chunk.trajectory
-    k = int(np.flatnonzero(~finite.all(axis=1))[0])
-    sample = first_sample + k
-    where = f"row {sample + 2}" if str(source).lower().endswith(".csv") else f"sample {sample + 1}"
-    suspects = []
+    csv = str(source).lower().endswith(".csv")
+
+    def where(k):
+        sample = first_sample + k
+        return f"row {sample + 2}" if csv else f"sample {sample + 1} (t = {float(t.time[k]):.9g} s)"
+
+    def huge(values):
+        return ~np.isfinite(values) | (np.abs(values) > 1e100)
+
     for name, values in (("time", t.time), ("position", t.position), ("velocity", t.velocity),
                          ("acceleration", t.acceleration)):
         if values is None:
             continue
-        row = np.abs(np.atleast_1d(values[k]).astype(float))
-        big = np.flatnonzero(~np.isfinite(row) | (row > 1e100))
-        if big.size:
-            label = name if name == "time" else f"{name}/{t.joint_names[big[0]]}"
-            suspects.append(f"{label} = {float(np.atleast_1d(values[k])[big[0]]):.6g}")
-    cause = (f" ({', '.join(suspects)}: magnitudes that overflow float64)" if suspects
-             else " (the inputs' magnitudes overflow float64)")
-    raise InputError(str(source), f"{where}, t = {float(t.time[k]):.9g} s",
-                     f"the torques are not finite{cause}; expected values in a physical range")
+        bad = np.argwhere(huge(np.asarray(values, float).reshape(len(t.time), -1)))
+        if bad.size:
+            k, j = (int(v) for v in bad[0])
+            column = name if name == "time" else f"{name}/{t.joint_names[j]}"
+            value = float(np.asarray(values).reshape(len(t.time), -1)[k, j])
+            raise InputError(str(source), f"{where(k)}, column '{column}'",
+                             f"{value:.6g} is too large: the torques overflow float64 (not finite); "
+                             "expected values in a physical range")
+    k = int(np.flatnonzero(~finite.all(axis=1))[0])
+    raise InputError(str(source), where(k), "the torques are not finite (the inputs' magnitudes overflow "
+                     "float64); expected values in a physical range")
 
 
 # ----- retime: a path of waypoints to a trajectory ------------------------------------------------
