@@ -44,6 +44,7 @@ class RnecliGroup(click.Group):
         (:func:`.common.exit_process`) instead of through the interpreter's finalisation, during
         which native thread pools (pyarrow's) that are still alive could abort the process
         ("terminate called without an active exception", status 134) after the right error line."""
+        handle_signals()  # the process's own: not in a test runner's process (CliRunner calls main())
         try:
             status = self.main(*args, **kwargs)
         except SystemExit as exit:
@@ -53,7 +54,6 @@ class RnecliGroup(click.Group):
     def invoke(self, ctx):
         from ..io.atomic import OutputTransaction
 
-        handle_signals()
         try:
             # Every output of the command (result, sidecar, report, fit, recording) is committed
             # together when it ends, or none: also when it ends with a status it chose (ctx.exit(4)).

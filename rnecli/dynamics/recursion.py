@@ -55,27 +55,31 @@ def trace(plan: Plan, base, loads: bool, wrenches: bool) -> Program:
             pending[j.parent] += 1
 
     def finish(j):
-        """The backward pass of body j, once its whole subtree has added its forces into it."""
-        i, p = j.index, j.parent
-        f, n = body_loads[i]
-        # (3.26): τ_i = Sᵀ (n_i, f_i), plus armature·q̈_i, the rotor's inertia (friction is added outside)
-        (tau,) = j.kind.generalised_force(f, n)
-        if j.armature:
-            tau = tau + program.input(f"qdd_{i}") * j.armature
-        program.store(f"tau_{i}", tau)
-        if wrenches:  # the reaction on the body, in body coordinates: A f, A n
-            for k in range(3):
-                program.store(f"fo_{i}_{k}", j.A[k] @ f)
-                program.store(f"mo_{i}_{k}", j.A[k] @ n)
-        if p < 0:
-            return
-        fr, nr = j.kind.backward(motions[i], f, n)  # in this joint's frame at q = 0
-        # (3.24): f_p += C f_i; (3.25): n_p += C n_i + p* × (C f_i), in the parent's aligned frame
-        f_p, n_p = body_loads[p]
-        body_loads[p] = (f_p + j.C @ fr, n_p + j.NC @ Vec(*nr, *fr))
-        pending[p] -= 1
-        if pending[p] == 0:
-            finish(by_index[p])
+        """The backward pass of body j, once its whole subtree has added its forces into it, then of
+        each ancestor this completes. A loop, not recursion (the same operations in the same order):
+        a 1000-joint chain would exceed Python's recursion limit."""
+        while True:
+            i, p = j.index, j.parent
+            f, n = body_loads[i]
+            # (3.26): τ_i = Sᵀ (n_i, f_i), plus armature·q̈_i, the rotor's inertia (friction is added outside)
+            (tau,) = j.kind.generalised_force(f, n)
+            if j.armature:
+                tau = tau + program.input(f"qdd_{i}") * j.armature
+            program.store(f"tau_{i}", tau)
+            if wrenches:  # the reaction on the body, in body coordinates: A f, A n
+                for k in range(3):
+                    program.store(f"fo_{i}_{k}", j.A[k] @ f)
+                    program.store(f"mo_{i}_{k}", j.A[k] @ n)
+            if p < 0:
+                return
+            fr, nr = j.kind.backward(motions[i], f, n)  # in this joint's frame at q = 0
+            # (3.24): f_p += C f_i; (3.25): n_p += C n_i + p* × (C f_i), in the parent's aligned frame
+            f_p, n_p = body_loads[p]
+            body_loads[p] = (f_p + j.C @ fr, n_p + j.NC @ Vec(*nr, *fr))
+            pending[p] -= 1
+            if pending[p] != 0:
+                return
+            j = by_index[p]
 
     for j in plan.joints:
         i, p = j.index, j.parent
