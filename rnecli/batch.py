@@ -413,9 +413,12 @@ def _run_staged(job: BatchJob, input_path: str, output_path: str) -> FileResult:
             params = _fetch(job.params, _subdir(tmp, "params")) if is_url(job.params) else job.params
         local_in = _fetch(input_path, inputs_dir) if is_url(input_path) else input_path
         local_out = os.path.join(outputs_dir, _base_name(output_path)) if is_url(output_path) else output_path
+        from .io.atomic import OutputTransaction
+
         try:
-            result = _run_local(job, local_in, local_out, robot=robot, params=params,
-                                shown_input=str(input_path), shown_output=str(output_path))
+            with OutputTransaction(independent=True):  # the local result is in place before it is uploaded
+                result = _run_local(job, local_in, local_out, robot=robot, params=params,
+                                    shown_input=str(input_path), shown_output=str(output_path))
         except InputError as error:
             # Name the files as the user gave them, not the temporary copies.
             names: dict[str | None, str | None] = {local_in: str(input_path), robot: job.robot,
@@ -600,7 +603,7 @@ def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S):
     def connect():
         try:
             with dask.config.set(settings):
-                outcome["client"] = Client(address, timeout=timeout, set_as_default=False)
+                outcome["client"] = Client(address, timeout=timeout)
         except BaseException as error:  # noqa: BLE001 - reported below, in the caller's thread
             outcome["error"] = error
 

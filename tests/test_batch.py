@@ -392,7 +392,7 @@ def test_interrupted_run_leaves_no_partial_files(tmp_path, signum):
         if process.poll() is None:
             process.kill()
     assert half_written, "the interruption should have caught a file being written"
-    assert process.returncode == (143 if signum == signal.SIGTERM else 130), stderr.decode()  # 128 + the signal (issue 15)
+    assert process.returncode == (143 if signum == signal.SIGTERM else 130), stderr.decode()
     assert "interrupted" in stderr.decode() and "Traceback" not in stderr.decode()
     assert not no_partials(tmp_path)
     report = json.loads((out / "report.json").read_text())

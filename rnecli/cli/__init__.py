@@ -69,9 +69,7 @@ class RnecliGroup(click.Group):
             click.echo(f"rnecli: error: {error}", err=True)
             ctx.exit(EXIT_CLUSTER)
         except KeyboardInterrupt as error:
-            what = "interrupted"
-            if isinstance(error, Terminated):
-                what = f"{'hung up' if error.signal_name == 'SIGHUP' else 'terminated'} ({error.signal_name})"
+            what = f"interrupted ({error.signal_name})" if isinstance(error, Terminated) else "interrupted"
             if ctx.meta.get("rnecli.stdout_output"):  # what went to a pipe cannot be taken back
                 click.echo(f"rnecli: {what}; the CSV on standard output is incomplete (no partial "
                            "output file was kept)", err=True)
