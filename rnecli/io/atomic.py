@@ -51,6 +51,9 @@ class OutputTransaction:
         self.durable = durable
         self.commit_on = tuple(commit_on)
         self._entries: list[tuple[Path, Path]] = []  # (temporary, target)
+        # Every temporary made while this transaction was active and not yet handed back: one that
+        # a writer abandoned half-opened (a signal between mkstemp and its with block) goes too.
+        self._made: set[Path] = set()
         self._parent: OutputTransaction | None = None
         self._token: contextvars.Token | None = None
 
@@ -58,12 +61,20 @@ class OutputTransaction:
         """A finished temporary file (written, flushed, closed) to be renamed to ``target`` at commit."""
         self._entries.append((Path(temporary), Path(target)))
 
+    def made(self, temporary: Path) -> None:
+        """A temporary file was just created (it is removed with the transaction unless it is added)."""
+        self._made.add(Path(temporary))
+
     def commit(self) -> None:
         """Rename every temporary over its target (into the outer transaction when nested)."""
         entries, self._entries = self._entries, []
+        made, self._made = self._made - {temporary for temporary, _ in entries}, set()
         if self._parent is not None and not self.independent:
             self._parent._entries.extend(entries)
+            self._parent._made |= made  # still open (a recording spanning the run): the outer one's now
             return
+        for temporary in made:
+            _unlink(temporary)  # abandoned: made but never finished
         for k, (temporary, target) in enumerate(entries):
             try:
                 _move_into_place(temporary, target)
@@ -78,7 +89,8 @@ class OutputTransaction:
     def discard(self) -> None:
         """Remove every temporary; no target is touched."""
         entries, self._entries = self._entries, []
-        for temporary, _ in entries:
+        made, self._made = self._made, set()
+        for temporary in {temporary for temporary, _ in entries} | made:
             _unlink(temporary)
 
     def __enter__(self) -> OutputTransaction:
@@ -275,8 +287,10 @@ def check_writable(target) -> None:
     if target.is_dir():
         raise InputError(str(target), None, "cannot write: is a folder (expected a file name)")
     fd, probe = _temporary_beside(target)
-    os.close(fd)
-    _unlink(probe)
+    try:
+        os.close(fd)
+    finally:
+        _unlink(probe)
     remove_stale_temporaries(target)
 
 
@@ -330,6 +344,9 @@ def _temporary_beside(target: Path) -> tuple[int, Path]:
         fd, name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}-", suffix=".partial", dir=directory)
     except OSError as error:
         raise OutputError(target, f"{_reason(error)} in folder '{directory}'") from None
+    transaction = _active.get()
+    if transaction is not None:
+        transaction.made(Path(name))
     return fd, Path(name)
 
 
