@@ -786,8 +786,12 @@ def make_output_dir(output_dir: str) -> None:
     from .errors import os_reason
     from .io.atomic import check_writable
 
+    if os.path.exists(output_dir) and not os.path.isdir(output_dir):
+        raise InputError(output_dir, None, "is not a folder (expected the output folder, -d)")
     try:
         os.makedirs(output_dir, exist_ok=True)
+    except NotADirectoryError:
+        raise InputError(output_dir, None, "a part of the path is not a folder") from None
     except OSError as error:
         raise OutputError(output_dir, os_reason(error), verb="cannot create the output folder") from None
     check_writable(os.path.join(output_dir, REPORT_NAME))  # a read-only folder: refused before any work

@@ -356,7 +356,7 @@ def _link_frames(description: RobotDescription, child_joint: dict[str, JointSpec
     def frame_of(link_name: str) -> Frame:
         # Iterative: walk up through fixed joints to a placed link, then place the links on the way
         # down (1500 fixed joints listed child-first would exceed Python's recursion limit).
-        chain = []
+        chain: list[tuple[str, JointSpec]] = []
         while link_name not in placement:
             if len(chain) > len(description.joints):
                 raise InputError(source, f"link '{link_name}'", "the joints form a cycle")

@@ -569,3 +569,28 @@ def test_13_mcap_same_stamp_message_shows_plain_numbers(tmp_path):
     result = run("torques", ROBOT, bag, "-o", tmp_path / "o.csv")
     assert result.exit_code == EXIT_BAD_INPUT, result.output
     assert "(0.0 and 0.5)" in result.stderr and "np.float64" not in result.stderr
+
+
+# ----- issue 16, item 4: one status rule for the same failure everywhere ----------------------------
+
+def test_16_4_the_same_failure_gets_the_same_status(tmp_path):
+    """2: the command line's own form (an unknown output extension included); 3: a path that is
+    missing or the wrong kind (a folder for a file, a missing output folder) — for -o and --report
+    alike, inputs and outputs alike; 7: the operating system refuses (tests above)."""
+    cases = {
+        EXIT_USAGE: [["torques", ARM, ARM_TRAJECTORY, "-o", tmp_path / "x.txt"],
+                     ["retime", ARM, ARM_TRAJECTORY, "-o", tmp_path / "x.txt"]],
+        EXIT_BAD_INPUT: [["torques", ARM, ARM_TRAJECTORY, "-o", tmp_path / "no" / "x.csv"],
+                         ["torques", ARM, ARM_TRAJECTORY, "-o", tmp_path / "x.csv", "--report", tmp_path / "no" / "r.json"],
+                         ["torques", ARM, tmp_path / "missing.csv", "-o", tmp_path / "x.csv"],
+                         ["torques", ARM, tmp_path, "-o", tmp_path / "x.csv"],
+                         ["torques", tmp_path, ARM_TRAJECTORY, "-o", tmp_path / "x.csv"],
+                         ["torques", ARM, ARM_TRAJECTORY, "-o", tmp_path],
+                         ["info", tmp_path],
+                         ["batch", ARM, ARM_TRAJECTORY, "-d", ARM_TRAJECTORY]],
+    }
+    for status, commands in cases.items():
+        for args in commands:
+            result = run(*args)
+            assert result.exit_code == status, (args, result.output)
+    assert files(tmp_path) == []

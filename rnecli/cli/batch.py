@@ -10,10 +10,11 @@ from ..errors import EXIT_CLUSTER, EXIT_INTERNAL, EXIT_LIMIT_EXCEEDED, EXIT_SOME
 from .common import warn_model
 from .options import (Analysis, FiniteFloatRange, McapInput, McapOutput, TorqueModel, analysis_options,
                       mcap_options, quiet_option, torque_model_options)
+from .options import FilePath
 
 
 @click.command()
-@click.argument("robot", type=click.Path(dir_okay=False))
+@click.argument("robot", type=FilePath(dir_okay=False))
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUTS...")
 @click.option("-d", "--output-dir", required=True, metavar="DIR",
               help="Folder (or fsspec URL) for the results: one per input, same base name, plus report.json.")

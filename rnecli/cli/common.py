@@ -98,8 +98,16 @@ def check_writable_outputs(outputs: dict) -> None:
     """Every output of the run can be written where it goes, checked before the run (a
     missing folder: bad input; a read-only or full-permission-denied one: the output status),
     and stale temporaries of earlier killed runs on them removed. ``outputs``: {option: path or None}."""
+    from ..errors import InputError
+    from ..io import result_format
     from ..io.atomic import check_writable
 
+    output = outputs.get("-o")
+    if output is not None:
+        try:
+            result_format(output)
+        except InputError as error:  # a name the command line gives: a usage error (2), before any work
+            raise click.BadParameter(error.message, param_hint="-o") from None
     for path in outputs.values():
         if path is not None:
             check_writable(path)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from .options import params_option
+from .options import FilePath, params_option
 
 
 def _fmt_limit(value, unit):
@@ -14,7 +14,7 @@ def _fmt_limit(value, unit):
 
 
 @click.command()
-@click.argument("robot", type=click.Path(dir_okay=False))
+@click.argument("robot", type=FilePath(dir_okay=False))
 @params_option()
 def info(robot, params):
     """Describe ROBOT (a .urdf or DH .toml): joints, links, masses, limits and model warnings.

@@ -69,6 +69,21 @@ class FiniteFloatRange(click.FloatRange):
         return super().convert(value, param, ctx)
 
 
+class FilePath(click.Path):
+    """A file argument or option (``dir_okay=False``). A folder where a file is expected is reported
+    as bad input (status 3, like a missing file: the file system, not the command line's form, is
+    wrong), not as a usage error (2): one rule for every path, in the README's status table."""
+
+    def convert(self, value, param, ctx):
+        import os
+
+        from ..errors import InputError
+
+        if not self.dir_okay and value != "-" and os.path.isdir(value):
+            raise InputError(str(value), None, "is a folder (expected a file)")
+        return super().convert(value, param, ctx)
+
+
 FINITE = FiniteFloat()
 _POSITIVE = FiniteFloatRange(min=0, min_open=True)
 _NOT_GIVEN = (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP)
@@ -116,7 +131,7 @@ class OptionGroup:
 
 
 def output_option(help: str) -> Decorator:
-    return click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, allow_dash=True), help=help)
+    return click.option("-o", "--output", required=True, type=FilePath(dir_okay=False, allow_dash=True), help=help)
 
 
 def quiet_option(help: str) -> Decorator:
@@ -124,7 +139,7 @@ def quiet_option(help: str) -> Decorator:
 
 
 def params_option(help: str = "Parameter overrides and payloads (TOML).") -> Decorator:
-    return click.option("--params", type=click.Path(dir_okay=False), help=help)
+    return click.option("--params", type=FilePath(dir_okay=False), help=help)
 
 
 # ----- the torque model ----------------------------------------------------------------------------
@@ -408,7 +423,7 @@ class Rerun(OptionGroup):
 def rerun_options() -> Decorator:
     """--rerun, --spawn, --rerun-wrenches, --rerun-max-rate, --rerun-decimate (:class:`Rerun`)."""
     return options(
-        click.option("--rerun", "rerun_path", type=click.Path(dir_okay=False), metavar="FILE.rrd",
+        click.option("--rerun", "rerun_path", type=FilePath(dir_okay=False), metavar="FILE.rrd",
                      help="Also write a Rerun recording: the robot moving, and every joint's position, "
                           "velocity, acceleration, effort (computed, measured, residual, friction, limits) "
                           "over time. Open it with: rerun FILE.rrd"),
@@ -485,7 +500,7 @@ def analysis_options(*, batch: bool = False) -> Decorator:
              "friction/ and external/ (wrenches) per joint; they sum to effort/.")
     if batch:
         return options(effort_margin, velocity_margin, components, fail_on_limit)
-    report = click.option("--report", "report_path", type=click.Path(dir_okay=False, allow_dash=True),
+    report = click.option("--report", "report_path", type=FilePath(dir_okay=False, allow_dash=True),
                           metavar="FILE.json",
                           help="Also write the run's report as JSON (schema rnecli.report/1, see the README); "
                                "'-' = stdout.")
@@ -493,7 +508,7 @@ def analysis_options(*, batch: bool = False) -> Decorator:
                                 default=defaults.TABLE_FORMAT, show_default=True,
                                 help="Layout of the summary table printed on standard error (json: the --report "
                                      "document).")
-    fit_friction = click.option("--fit-friction", "fit_friction_path", type=click.Path(dir_okay=False, allow_dash=True),
+    fit_friction = click.option("--fit-friction", "fit_friction_path", type=FilePath(dir_okay=False, allow_dash=True),
                                 metavar="FILE.toml",
                                 help="Fit each joint's viscous and Coulomb friction (and an offset) to measured − "
                                      "computed effort by least squares; write them as a --params TOML file ('-' = "

@@ -8,11 +8,12 @@ import click
 from .common import check_writable_outputs, refuse_overwriting, sidecar, warn_model
 from .options import (RetimeLimits, Rerun, TorqueModel, output_option, quiet_option, rerun_options,
                       retime_limit_options, torque_model_options)
+from .options import FilePath
 
 
 @click.command("retime")
-@click.argument("robot", type=click.Path(dir_okay=False))
-@click.argument("path", type=click.Path(dir_okay=False))
+@click.argument("robot", type=FilePath(dir_okay=False))
+@click.argument("path", type=FilePath(dir_okay=False))
 @output_option("Trajectory file (time, position/…, velocity/…, acceleration/… per joint); its extension chooses "
                "the format (.csv, or .mcap: JointState messages with effort = the torques the motion needs). "
                "'-' writes CSV to standard output.")

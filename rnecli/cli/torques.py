@@ -11,12 +11,13 @@ from .common import check_writable_outputs, refuse_overwriting, sidecar, warn_mo
 from .options import (Analysis, McapInput, McapOutput, Performance, RetimeLimits, Rerun, TorqueModel, ViewerError,
                       analysis_options, flag, mcap_options, output_option, performance_options, quiet_option,
                       rerun_options, retime_limit_options, torque_model_options)
+from .options import FilePath
 from .retime import print_retime_summary
 
 
 @click.command()
-@click.argument("robot", type=click.Path(dir_okay=False))
-@click.argument("trajectory", type=click.Path(dir_okay=False))
+@click.argument("robot", type=FilePath(dir_okay=False))
+@click.argument("trajectory", type=FilePath(dir_okay=False))
 @output_option("Result file; its extension chooses the format (.csv or .mcap). '-' writes CSV to standard output.")
 @torque_model_options()
 @quiet_option("Print nothing on success.")
@@ -81,6 +82,7 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     outputs = {"-o": output, "-o (its metadata)": sidecar(output), "--report": analysis.report_path,
                "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path}
     refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params}, outputs)
+    check_writable_outputs(outputs)  # before loading, retiming or reading anything
     model = load_robot(robot, model_options.params)
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
@@ -100,7 +102,6 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
         chunks = [result.trajectory]
         options = retimed_options(options)  # the retimed trajectory is in model units, with its exact q̇ and q̈
     analysis.check_outputs(output)
-    check_writable_outputs(outputs)
     session = TorqueAnalysis(model, options, analysis.settings(), trajectory=trajectory,
                              fit_friction=analysis.fit_friction_path is not None,
                              progress=performance.show_progress(quiet))

@@ -300,7 +300,7 @@ def remove_stale_temporaries(target) -> list[Path]:
     target = Path(str(target))
     directory = target.parent if str(target.parent) else Path(".")
     prefix = f".{target.name}."
-    removed = []
+    removed: list[Path] = []
     try:
         names = os.listdir(directory)
     except OSError:
