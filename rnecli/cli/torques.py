@@ -67,7 +67,9 @@ def torques(ctx, robot, trajectory, output, quiet, retime, **_):  # the other va
     \b
     Exit statuses: 0 ok; 2 bad command line; 3 bad input (nothing written); 4 a limit
     was exceeded with --fail-on-limit (the output and the report are still written);
-    1 internal error. With --retime: 5 no feasible time parameterisation (nothing written).
+    1 internal error; 7 an output cannot be written or out of resources (disk full, read-only,
+    file-size limit, out of memory); 143/129 SIGTERM/SIGHUP (as Ctrl-C, 130: nothing partial
+    is kept). With --retime: 5 no feasible time parameterisation (nothing written).
     """
     import dataclasses
 
