@@ -41,8 +41,8 @@ TORQUE_LIMITS = True  # the effort limits constrain the motion, through the dyna
 RETIME_DT = 0.001  # s, output sample period
 START_VELOCITY = 0.0  # fraction of the fastest path speed the velocity limits allow
 END_VELOCITY = 0.0
-RETIME_MAX_SAMPLES = 20_000_000  # output samples of one retiming (held in memory at once; --dt below that errs)
-RETIME_BYTES_PER_SAMPLE = 1024  # a generous estimate of the memory a retimed sample needs while it is checked
+RETIME_MAX_SAMPLES = 2_000_000  # output samples of one retiming (held in memory at once, ~2.3 GiB; a smaller --dt errs)
+RETIME_BYTES_PER_SAMPLE = 1200  # memory a retimed sample needs while it is checked (measured: 250k samples, +278 MB)
 RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
 
 # ----- batch -----

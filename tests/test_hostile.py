@@ -404,7 +404,7 @@ def test_7_retime_refuses_too_many_samples_at_once(tmp_path):
                  "--acceleration-limit", "10", "--dt", "1e-7")
     assert result.exit_code == EXIT_BAD_INPUT, result.output
     assert "--dt: 1e-07 s over the" in result.stderr and "samples, which would need ~" in result.stderr
-    assert "GiB of memory; the limit is 20,000,000 samples" in result.stderr
+    assert "GiB of memory; the limit is 2,000,000 samples" in result.stderr
     assert time.perf_counter() - started < 30 and files(tmp_path) == []
 
 
