@@ -127,3 +127,20 @@ def os_reason(error: BaseException) -> str:
 def output_error(path, error: BaseException) -> OutputError:
     """The :class:`OutputError` for an ``OSError``/``MemoryError`` met while writing ``path``."""
     return OutputError(path, os_reason(error))
+
+
+#: What libraries say when the process is out of memory or threads in ways that are no MemoryError:
+#: an address-space limit (``ulimit -v``) makes thread stacks and shared libraries fail to map.
+_RESOURCE_TEXTS = ("failed to map segment", "cannot allocate memory", "failed to launch worker thread",
+                   "can't start new thread", "resource temporarily unavailable", "out of memory")
+
+
+def resource_reason(error: BaseException) -> str | None:
+    """The reason, when ``error`` (of any type: ``ImportError`` of a library that could not be mapped,
+    pyarrow's ``ArrowException`` for a thread it could not start, ``RuntimeError: can't start new
+    thread``) is the process running out of memory or threads; else None."""
+    text = str(error).lower()
+    if isinstance(error, MemoryError) or any(t in text for t in _RESOURCE_TEXTS):
+        return ("out of memory or threads (an address-space limit such as `ulimit -v`, or too little RAM): "
+                f"{str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__}")
+    return None

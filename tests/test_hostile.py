@@ -381,6 +381,25 @@ def test_6_out_of_memory_is_one_line(tmp_path, monkeypatch):
     assert files(tmp_path) == []
 
 
+@pytest.mark.parametrize("limit", [400_000, 600_000])
+def test_6_address_space_limit(tmp_path, limit):
+    """`ulimit -v`: shared libraries that fail to map, threads that cannot start, MemoryError —
+    whichever comes first, one line and status 7 (or a success), never a traceback."""
+    lines = ARM7_TRAJECTORY.read_text().splitlines()
+    big = tmp_path / "in.csv"
+    big.write_text("\n".join(lines[:1] + lines[1:] * 1) + "\n")
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (limit * 1024, limit * 1024))
+    result = subprocess.run([*RNECLI, "torques", str(ARM7), str(big), "-o", str(tmp_path / "o.csv"), "-q"],
+                            capture_output=True, cwd=ROOT, preexec_fn=cap)
+    stderr = result.stderr.decode()
+    assert result.returncode in (0, EXIT_OUTPUT), stderr
+    if result.returncode:
+        assert len(stderr.splitlines()) == 1 and "out of memory" in stderr, stderr
+        assert files(tmp_path) == ["in.csv"]
+
+
 @pytest.mark.parametrize("target", ["o.csv", "o.mcap", "rerun", "batch"])
 def test_6_read_only_folder(tmp_path, monkeypatch, target):
     locked = tmp_path / "locked"

@@ -10,7 +10,8 @@ import click
 from .. import __version__
 from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_CLUSTER, EXIT_HANGUP, EXIT_INFEASIBLE, EXIT_INTERNAL,
                       EXIT_INTERRUPTED, EXIT_LIMIT_EXCEEDED, EXIT_OUTPUT, EXIT_SOME_FAILED, EXIT_TERMINATED,
-                      EXIT_USAGE, ClusterError, InfeasibleError, InputError, OutputError, Terminated)
+                      EXIT_USAGE, ClusterError, InfeasibleError, InputError, OutputError, Terminated,
+                      resource_reason)
 from .common import detach_stdout, exit_process, handle_signals, os_error_line
 from .batch import batch as batch_command
 from .info import info as info_command
@@ -91,6 +92,12 @@ class RnecliGroup(click.Group):
             if isinstance(error, OutputError) and error.path == "-" or isinstance(error, OSError):
                 detach_stdout()  # no second flush error when the interpreter exits
             click.echo(f"rnecli: error: {os_error_line(error)}", err=True)
+            ctx.exit(EXIT_OUTPUT)
+        except Exception as error:  # noqa: BLE001 - only resource exhaustion is handled here
+            reason = resource_reason(error)
+            if reason is None or isinstance(error, click.exceptions.ClickException):
+                raise  # a bug: the traceback, status 1
+            click.echo(f"rnecli: error: {reason}", err=True)
             ctx.exit(EXIT_OUTPUT)
 
 

@@ -88,7 +88,7 @@ def os_error_line(error: BaseException) -> str:
     if isinstance(error, OutputError):
         return str(error)
     if isinstance(error, MemoryError):
-        return f"out of memory: {os_reason(error)}"
+        return os_reason(error)
     name = getattr(error, "filename", None)
     where = f"'{name}': " if name else ""
     return f"{where}{os_reason(error)}"
