@@ -197,6 +197,23 @@ def test_2_transaction_commits_together_or_not_at_all(tmp_path):
     assert (tmp_path / "b").read_text() == "b" and no_partials(tmp_path)
 
 
+def test_1_durable_outputs_are_fsynced_before_the_rename(tmp_path, monkeypatch):
+    synced = []
+    real = os.fsync
+
+    def fsync(fd):
+        synced.append(Path(os.readlink(f"/proc/self/fd/{fd}")).name)
+        real(fd)
+    monkeypatch.setattr(atomic.os, "fsync", fsync)
+    with OutputTransaction(independent=True, durable=True):
+        with OutputTransaction():  # e.g. run_torques' own, inside a batch file's
+            with AtomicOutput(tmp_path / "r.csv") as handle:
+                handle.write(b"x")
+    assert any(name.startswith(".r.csv.") for name in synced)  # the file, before its rename
+    assert tmp_path.name in synced  # and its folder, after
+    assert files(tmp_path) == ["r.csv"]
+
+
 def test_2_3_stale_temporaries_of_dead_writers_are_removed(tmp_path):
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     stale = tmp_path / f".out.csv.{dead.stdout.strip()}-abcd1234.partial"

@@ -95,6 +95,8 @@ class OutputTransaction:
 
     def __enter__(self) -> OutputTransaction:
         self._parent = _active.get()
+        if self._parent is not None and self._parent.durable:
+            self.durable = True  # what the outer transaction promises holds for what joins it
         self._token = _active.set(self)
         return self
 
