@@ -47,6 +47,8 @@ def main() -> int:
                                          "-o", str(folder / "o.csv"), *extra], capture_output=True)
                 statuses[result.returncode] += 1
                 aborts += b"terminate called" in result.stderr
+                if (k + 1) % 25 == 0:  # so that a run cut short still tells what it saw
+                    print(f"  {k + 1} runs: statuses {dict(statuses)}, 'terminate called' {aborts} times", flush=True)
         finally:
             for burner in burners:
                 burner.kill()
