@@ -32,16 +32,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Callable, Iterable, Iterator, Sequence
 
-from .errors import InputError
+from . import defaults
+from .errors import ClusterError, InputError, OutputError, output_error
 from .pipeline import TorqueOptions
-from .processes import start_method
+from .processes import die_with_parent, start_method
 from .provenance import batch_record, has_sidecar
 from .session import AnalysisOptions, analysis_hooks
 
 #: Trajectory files a folder input contributes (matched case-insensitively).
 BATCH_SUFFIXES = (".csv", ".mcap", ".parquet", ".feather", ".arrow", ".db3", ".bag")  # columnar: rnecli.io.parquet
 REPORT_NAME = "report.json"
-CONNECT_TIMEOUT_S = 20  # to reach a Dask scheduler
+CONNECT_TIMEOUT_S = defaults.SCHEDULER_TIMEOUT  # s, to reach a Dask scheduler
 
 OK, FAILED, SKIPPED = "ok", "failed", "skipped"
 
@@ -357,15 +358,23 @@ def run_one(job: BatchJob, input_path: str) -> FileResult:
     """Run the torque pipeline on one input; bad input becomes ``status="failed"`` with the
     one-line error. Unexpected exceptions are caught too (``internal=True``, with the traceback)
     so a batch always finishes; ``KeyboardInterrupt`` / ``SystemExit`` propagate."""
+    from .io.atomic import OutputTransaction
+
     output_path = job.output_for(input_path)
     started = _time.perf_counter()
     try:
-        if is_url(input_path) or is_url(output_path) or is_url(job.robot) or (job.params and is_url(job.params)):
-            result = _run_staged(job, input_path, output_path)
-        else:
-            result = _run_local(job, input_path, output_path)
-    except InputError as error:
+        # A file's result and sidecar are committed together when it finishes (independently of
+        # the batch: a finished file stays finished), fsync-ed, since --skip-existing trusts them.
+        with OutputTransaction(independent=True, durable=True):
+            if is_url(input_path) or is_url(output_path) or is_url(job.robot) or (job.params and is_url(job.params)):
+                result = _run_staged(job, input_path, output_path)
+            else:
+                result = _run_local(job, input_path, output_path)
+    except (InputError, OutputError) as error:
         result = FileResult(input=str(input_path), output=None, status=FAILED, error=str(error))
+    except (OSError, MemoryError) as error:  # the one mapping of operating-system errors (see rnecli.errors)
+        line = str(output_error(getattr(error, "filename", None) or output_path, error))
+        result = FileResult(input=str(input_path), output=None, status=FAILED, error=line)
     except Exception as error:  # a bug: keep going, but say so loudly
         text = "".join(traceback.format_exception_only(type(error), error)).strip()
         result = FileResult(input=str(input_path), output=None, status=FAILED, internal=True,
@@ -440,14 +449,17 @@ def _run_staged(job: BatchJob, input_path: str, output_path: str) -> FileResult:
             params = _fetch(job.params, _subdir(tmp, "params")) if is_url(job.params) else job.params
         local_in = _fetch(input_path, inputs_dir) if is_url(input_path) else input_path
         local_out = os.path.join(outputs_dir, _base_name(output_path)) if is_url(output_path) else output_path
+        from .io.atomic import OutputTransaction
+
         try:
             # The metadata names the inputs as given (URLs), not the temporary copies (their hashes are the same).
             given = {"robot_path": job.robot if is_url(job.robot) else None,
                      "trajectory_path": str(input_path) if is_url(input_path) else None,
                      "params_path": job.params if job.params and is_url(job.params) else None}
-            result = _run_local(job, local_in, local_out, robot=robot, params=params,
-                                shown_input=str(input_path), shown_output=str(output_path),
-                                names={k: v for k, v in given.items() if v is not None})
+            with OutputTransaction(independent=True):  # the local result is in place before it is uploaded
+                result = _run_local(job, local_in, local_out, robot=robot, params=params,
+                                    shown_input=str(input_path), shown_output=str(output_path),
+                                    names={k: v for k, v in given.items() if v is not None})
         except InputError as error:
             # Name the files as the user gave them, not the temporary copies.
             names: dict[str | None, str | None] = {local_in: str(input_path), robot: job.robot,
@@ -497,6 +509,11 @@ def _init_worker(counter=None):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent may treat SIGTERM as Ctrl-C; a worker just stops
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    # A parent killed outright (SIGKILL: no cleanup) must not leave its workers computing and writing
+    # results; their temporaries (named with their pid) are removed by the next run on the same outputs.
+    die_with_parent(signal.SIGTERM)
     import pyarrow
     pyarrow.set_cpu_count(1)
     pyarrow.set_io_thread_count(1)
@@ -621,7 +638,73 @@ def _absolute_job(job: BatchJob) -> BatchJob:
     return replace(job, robot=_absolute(job.robot), params=_absolute(job.params), output_dir=_absolute(job.output_dir))
 
 
-def _results_dask(job: BatchJob, inputs: Sequence[str], scheduler) -> Iterator[FileResult]:
+def _probe_tcp(address: str, timeout: float, where: str) -> None:
+    """A plain TCP connection first, for a ``tcp://host:port`` address: a refused or unroutable
+    one is said at once (Dask retries it until its timeout, then words it vaguely)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not str(address).startswith("tcp://"):
+        return
+    try:
+        parts = urlsplit(str(address))
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return
+    if not host or not port:
+        return
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except socket.timeout:
+        raise ClusterError(f"cannot reach the {where}: no connection in {timeout:g} s "
+                           "(--scheduler-timeout sets the wait)") from None
+    except OSError as error:
+        raise ClusterError(f"cannot reach the {where}: {error.strerror or error}") from None
+
+
+def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S):
+    """A ``distributed.Client`` on the scheduler at ``address``, or :class:`ClusterError` within
+    ``timeout`` seconds (plus a fraction of a second) whatever the address does: refuses the
+    connection, accepts it and says nothing (a silent listener), or answers in another protocol
+    (an HTTP server: Dask's framing then reads a length of exabytes). Dask's own timeouts are set
+    to ``timeout`` too, but the handshake can outlast them, so the connection is made in a helper
+    thread and abandoned (a daemon thread: it cannot hold the exit) when the deadline passes."""
+    import threading
+
+    import dask
+    from distributed import Client
+
+    where = f"Dask scheduler at {address}"
+    _probe_tcp(address, timeout, where)
+    outcome: dict = {}
+    settings = {"distributed.comm.timeouts.connect": f"{timeout}s"}
+
+    def connect():
+        try:
+            with dask.config.set(settings):
+                outcome["client"] = Client(address, timeout=timeout)
+        except BaseException as error:  # noqa: BLE001 - reported below, in the caller's thread
+            outcome["error"] = error
+
+    thread = threading.Thread(target=connect, name="rnecli-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if "client" in outcome:
+        return outcome["client"]
+    error = outcome.get("error")
+    if error is None or isinstance(error, (TimeoutError, OSError)) and "timeout" in str(error).lower().replace(" ", ""):
+        raise ClusterError(f"cannot reach the {where}: no answer in {timeout:g} s (is it a Dask scheduler? "
+                           "--scheduler-timeout sets the wait)")
+    if isinstance(error, MemoryError):  # a length read from a peer that is no Dask scheduler
+        raise ClusterError(f"cannot reach the {where}: it does not speak the Dask protocol") from None
+    if isinstance(error, ValueError):  # a malformed address
+        raise ClusterError(f"cannot reach the {where}: {error}") from None
+    text = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    raise ClusterError(f"cannot reach the {where}: {text}") from None
+
+
+def _results_dask(job: BatchJob, inputs: Sequence[str], scheduler,
+                  timeout: float = CONNECT_TIMEOUT_S) -> Iterator[FileResult]:
     """Results in completion order from a Dask distributed cluster (``scheduler``: an address
     such as ``tcp://host:8786``, or a ``distributed.Client``). On interruption the pending tasks
     are cancelled; a task already running finishes its (atomic) output."""
@@ -630,13 +713,7 @@ def _results_dask(job: BatchJob, inputs: Sequence[str], scheduler) -> Iterator[F
     except ImportError:
         raise InputError(None, "--scheduler", "needs Dask distributed: pip install 'rnecli[dask]'") from None
     own_client = not isinstance(scheduler, Client)
-    if own_client:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError) as error:
-            raise InputError(None, f"--scheduler {scheduler}", f"cannot reach the Dask scheduler: {error}") from None
-    else:
-        client = scheduler
+    client = connect_scheduler(scheduler, timeout) if own_client else scheduler
     # Workers have their own working folder: local paths go to them absolute.
     remote_job = _absolute_job(job)
     futures = []
@@ -778,11 +855,12 @@ def _count(n: float) -> str:
 
 def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = None, scheduler=None,
               skip_existing: bool = False, on_result: Callable[[FileResult], None] | None = None,
-              report: bool = True, sample_counter=None) -> BatchOutcome:
+              report: bool = True, sample_counter=None, scheduler_timeout: float = CONNECT_TIMEOUT_S) -> BatchOutcome:
     """Run ``job`` over ``inputs`` (already expanded, see :func:`expand_inputs`).
 
     ``scheduler``: a Dask scheduler address or client (else local processes: ``workers``, default
-    the number of cores; 1 runs in this process). ``skip_existing``: leave inputs whose output
+    the number of cores; 1 runs in this process); ``scheduler_timeout``: seconds to reach it
+    (:class:`~rnecli.errors.ClusterError` after that). ``skip_existing``: leave inputs whose output
     is up to date (:func:`is_up_to_date`). Writes ``<output dir>/report.json`` (atomically, also
     after an interruption, listing what finished) unless ``report=False``; a
     ``KeyboardInterrupt`` is re-raised after that. ``sample_counter``: a ``multiprocessing.Value``
@@ -808,7 +886,7 @@ def run_batch(job: BatchJob, inputs: Sequence[str], *, workers: int | None = Non
     if not todo:
         stream = iter(())
     elif scheduler is not None:
-        stream = _results_dask(job, todo, scheduler)
+        stream = _results_dask(job, todo, scheduler, scheduler_timeout)
     elif workers == 1 or len(todo) == 1:
         stream = _results_in_process(job, todo, sample_counter)
     else:
@@ -842,10 +920,18 @@ def make_output_dir(output_dir: str) -> None:
         fs, path = _url_fs(output_dir)
         fs.makedirs(path, exist_ok=True)
         return
+    from .errors import os_reason
+    from .io.atomic import check_writable
+
+    if os.path.exists(output_dir) and not os.path.isdir(output_dir):
+        raise InputError(output_dir, None, "is not a folder (expected the output folder, -d)")
     try:
         os.makedirs(output_dir, exist_ok=True)
+    except NotADirectoryError:
+        raise InputError(output_dir, None, "a part of the path is not a folder") from None
     except OSError as error:
-        raise InputError(output_dir, None, f"cannot create the output folder: {error.strerror}") from None
+        raise OutputError(output_dir, os_reason(error), verb="cannot create the output folder") from None
+    check_writable(os.path.join(output_dir, REPORT_NAME))  # a read-only folder: refused before any work
 
 
 def report_dict(job: BatchJob, outcome: BatchOutcome, total: int) -> dict:
@@ -870,7 +956,8 @@ def write_report(job: BatchJob, outcome: BatchOutcome, total: int) -> str:
     from .io.atomic import AtomicOutput
 
     path = os.path.join(job.output_dir, REPORT_NAME)
-    with AtomicOutput(path) as handle:
+    # On its own (not with a transaction): it is written also on the way out of an interrupted batch.
+    with AtomicOutput(path, independent=True, durable=True) as handle:
         handle.write(text)
     return path
 

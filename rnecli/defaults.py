@@ -44,11 +44,14 @@ TORQUE_LIMITS = True  # the effort limits constrain the motion, through the dyna
 RETIME_DT = 0.001  # s, output sample period
 START_VELOCITY = 0.0  # fraction of the fastest path speed the velocity limits allow
 END_VELOCITY = 0.0
+RETIME_MAX_SAMPLES = 2_000_000  # output samples of one retiming (held in memory at once, ~2.3 GiB; a smaller --dt errs)
+RETIME_BYTES_PER_SAMPLE = 1200  # memory a retimed sample needs while it is checked (measured: 250k samples, +278 MB)
 RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
 
 # ----- batch -----
 BATCH_OUTPUT_FORMATS = ("csv", "mcap", "parquet", "feather")
 BATCH_OUTPUT_FORMAT = "csv"
+SCHEDULER_TIMEOUT = 10.0  # s: batch --scheduler gives up reaching the Dask scheduler after this long
 
 # ----- Rerun recordings -----
 RERUN_MAX_RATE = 100.0  # Hz of trajectory time, for poses and wrench arrows

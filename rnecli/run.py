@@ -20,6 +20,7 @@ import numpy as np
 from .defaults import TF_MAX_RATE
 from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
+from .io.atomic import OutputTransaction, check_writable
 from .loaders import load_robot
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
@@ -181,8 +182,18 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     # floating-base run writes none rather than a robot pinned to the origin.
     tree = None if model.floating else output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
     sampler = TfSampler(tree) if tree is not None else None
+    # The result and its sidecar are committed together (into the caller's transaction, if any).
+    transaction = OutputTransaction()
+    transaction.__enter__()
+    # Overflow in the kernel is not a warning with a kernel line number: every chunk's result is
+    # checked below, and a non-finite one is an error naming the sample (one finiteness rule).
+    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
+    errstate.__enter__()
     try:
+        if output_path is not None:
+            check_writable(output_path)
         for chunk in torque_chunks(model, all_chunks(), options):
+            check_finite_result(chunk, samples, trajectory_path)
             if writer is None:
                 extra_series = tuple(e for e in extra_series if e.when is None or e.when(chunk))
                 info = run_info(robot_path, Path(str(trajectory_path)).name, options,
@@ -218,17 +229,24 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
             t_end = chunk.trajectory.time[-1]
             for observer in observers:
                 observer.on_chunk(chunk)
+        # The first chunk exists (checked above), so the writer opened and the figures are set.
+        assert writer is not None and info is not None and t0 is not None and t_end is not None
+        opened_writer, writer = writer, None
+        opened_writer.__exit__(None, None, None)
+        if not hash_at_open:
+            info = dataclasses.replace(info, trajectory_sha256=trajectory_hash.result())
+        if output_path is not None:
+            write_metadata_sidecar(output_path, info.as_dict())
     except BaseException as error:
-        if writer is not None:
-            writer.__exit__(type(error), error, error.__traceback__)
+        errstate.__exit__(None, None, None)
+        try:
+            if writer is not None:
+                writer.__exit__(type(error), error, error.__traceback__)
+        finally:
+            transaction.__exit__(type(error), error, error.__traceback__)
         raise
-    # The first chunk exists (checked above), so the writer opened and the figures are set.
-    assert writer is not None and info is not None and t0 is not None and t_end is not None
-    writer.__exit__(None, None, None)
-    if not hash_at_open:
-        info = dataclasses.replace(info, trajectory_sha256=trajectory_hash.result())
-    if output_path is not None:
-        write_metadata_sidecar(output_path, info.as_dict())
+    errstate.__exit__(None, None, None)
+    transaction.__exit__(None, None, None)
     summary = RunSummary(output="" if output_path is None else str(output_path), samples=samples,
                          duration=float(t_end - t0),
                          joint_names=model.independent_names, peak_abs_effort=peak.value, peak_time=peak.time,
@@ -261,6 +279,43 @@ class NoOutput:
 
     def write(self, mapping) -> None:
         pass
+def check_finite_result(chunk: TorqueChunk, first_sample: int, source) -> None:
+    """Raise :class:`InputError` unless every torque of ``chunk`` is finite: inputs whose magnitudes
+    overflow float64 in the dynamics (positions of 1e200, times of 1e308) give inf/NaN, which must
+    never be written and reported as a result. Cheap: one ``isfinite`` pass over τ per chunk.
+    ``first_sample``: the chunk's first sample's index in the run (a CSV row is that + 2).
+
+    The error names the input value to blame when there is one (a huge time or position, maybe a
+    neighbour of the bad sample: derivatives spread it), else the bad sample and its derivatives."""
+    tau = chunk.result.tau
+    finite = np.isfinite(tau)
+    if finite.all():
+        return
+    t = chunk.trajectory
+    csv = str(source).lower().endswith(".csv")
+
+    def where(k):
+        sample = first_sample + k
+        return f"row {sample + 2}" if csv else f"sample {sample + 1} (t = {float(t.time[k]):.9g} s)"
+
+    def huge(values):
+        return ~np.isfinite(values) | (np.abs(values) > 1e100)
+
+    for name, values in (("time", t.time), ("position", t.position), ("velocity", t.velocity),
+                         ("acceleration", t.acceleration)):
+        if values is None:
+            continue
+        bad = np.argwhere(huge(np.asarray(values, float).reshape(len(t.time), -1)))
+        if bad.size:
+            k, j = (int(v) for v in bad[0])
+            column = name if name == "time" else f"{name}/{t.joint_names[j]}"
+            value = float(np.asarray(values).reshape(len(t.time), -1)[k, j])
+            raise InputError(str(source), f"{where(k)}, column '{column}'",
+                             f"{value:.6g} is too large: the torques overflow float64 (not finite); "
+                             "expected values in a physical range")
+    k = int(np.flatnonzero(~finite.all(axis=1))[0])
+    raise InputError(str(source), where(k), "the torques are not finite (the inputs' magnitudes overflow "
+                     "float64); expected values in a physical range")
 
 
 # ----- retime: a path of waypoints to a trajectory ------------------------------------------------
@@ -335,16 +390,17 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
                          grid_size=result.grid_size, return_code=result.return_code, params=params,
                          path_file=path_file, record=record)
     t = result.trajectory
-    tree = output_tree(model, robot_path, output_path)
-    # 'effort': the torques/forces the motion needs (the model's, viscous friction included as set),
-    # as effort/<joint> columns in CSV and JointState effort in MCAP.
-    with open_result_writer(output_path, model.independent_names,
-                            quantities=("position", "velocity", "acceleration", "effort"), metadata=info,
-                            **({"tf": tree.tf_tree()} if tree is not None else {})) as writer:
-        mapping: dict = {"time": t.time, "position": t.position, "velocity": t.velocity,
-                         "acceleration": t.acceleration, "effort": result.effort}
-        if tree is not None:
-            mapping["tf"] = TfSampler(tree).sample(t.time, t.position)
-        writer.write(mapping)
-    write_metadata_sidecar(output_path, info)
+    with OutputTransaction():  # the trajectory and its sidecar together, or neither
+        tree = output_tree(model, robot_path, output_path)
+        # 'effort': the torques/forces the motion needs (the model's, viscous friction included as set),
+        # as effort/<joint> columns in CSV and JointState effort in MCAP.
+        with open_result_writer(output_path, model.independent_names,
+                                quantities=("position", "velocity", "acceleration", "effort"), metadata=info,
+                                **({"tf": tree.tf_tree()} if tree is not None else {})) as writer:
+            mapping: dict = {"time": t.time, "position": t.position, "velocity": t.velocity,
+                             "acceleration": t.acceleration, "effort": result.effort}
+            if tree is not None:
+                mapping["tf"] = TfSampler(tree).sample(t.time, t.position)
+            writer.write(mapping)
+        write_metadata_sidecar(output_path, info)
     return RetimeRun(output=str(output_path), result=result, info=info, model=model, options=options)

@@ -40,7 +40,52 @@ if TYPE_CHECKING:
 Decorator = Callable[[Callable], Callable]
 G = TypeVar("G", bound="OptionGroup")
 
-_POSITIVE = click.FloatRange(min=0, min_open=True)
+
+
+class FiniteFloat(click.types.FloatParamType):
+    """A float option value that must be finite: ``nan``/``inf`` parse as floats, but no gravity, load,
+    margin or step is meaningful as one, and would only give NaN torques reported as a result."""
+
+    name = "finite float"
+
+    def convert(self, value, param, ctx):
+        import math
+
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"expected a finite number, got {value!r}", param, ctx)
+        return number
+
+
+class FiniteFloatRange(click.FloatRange):
+    """:class:`click.FloatRange` refusing NaN (which compares false with every bound) and infinity."""
+
+    def convert(self, value, param, ctx):
+        import math
+
+        number = click.types.FloatParamType.convert(self, value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"expected a finite number, got {value!r}", param, ctx)
+        return super().convert(value, param, ctx)
+
+
+class FilePath(click.Path):
+    """A file argument or option (``dir_okay=False``). A folder where a file is expected is reported
+    as bad input (status 3, like a missing file: the file system, not the command line's form, is
+    wrong), not as a usage error (2): one rule for every path, in the README's status table."""
+
+    def convert(self, value, param, ctx):
+        import os
+
+        from ..errors import InputError
+
+        if not self.dir_okay and value != "-" and os.path.isdir(value):
+            raise InputError(str(value), None, "is a folder (expected a file)")
+        return super().convert(value, param, ctx)
+
+
+FINITE = FiniteFloat()
+_POSITIVE = FiniteFloatRange(min=0, min_open=True)
 _NOT_GIVEN = (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP)
 
 
@@ -88,7 +133,7 @@ class OptionGroup:
 def output_option(help: str, *, required: bool = True) -> Decorator:
     """-o/--output. ``required=False``: a command that may run check-only (``torques``)."""
     return click.option("-o", "--output", required=required, default=None,
-                        type=click.Path(dir_okay=False, allow_dash=True), help=help)
+                        type=FilePath(dir_okay=False, allow_dash=True), help=help)
 
 
 def verbose_option() -> Decorator:
@@ -115,7 +160,7 @@ def quiet_option(help: str) -> Decorator:
 
 
 def params_option(help: str = "Parameter overrides and payloads (TOML).") -> Decorator:
-    return click.option("--params", type=click.Path(dir_okay=False), help=help)
+    return click.option("--params", type=FilePath(dir_okay=False), help=help)
 
 
 # ----- the torque model ----------------------------------------------------------------------------
@@ -177,10 +222,10 @@ class TorqueModel(OptionGroup):
 def torque_model_options(*, path: bool = False) -> Decorator:
     """--gravity … --default-position. ``path``: for ``retime``, whose input is a path of positions
     (no derivatives to estimate, no reaction wrenches to write), with its own wording."""
-    gravity = click.option("--gravity", nargs=3, type=float, default=defaults.GRAVITY, show_default=True,
+    gravity = click.option("--gravity", nargs=3, type=FINITE, default=defaults.GRAVITY, show_default=True,
                            metavar="GX GY GZ", help="Gravity in the base frame, m/s².")
     wrench = click.option("--wrench", "wrench_values", multiple=True, nargs=7,
-                          type=(str, float, float, float, float, float, float), metavar="LINK FX FY FZ MX MY MZ",
+                          type=(str, FINITE, FINITE, FINITE, FINITE, FINITE, FINITE), metavar="LINK FX FY FZ MX MY MZ",
                           help="A constant load that LINK exerts on its environment (N, N·m; link frame, moment "
                                "about the link origin). Repeatable.")
     friction = click.option(
@@ -246,6 +291,8 @@ def parse_default_positions(values) -> dict[str, float]:
             out[name] = float(number)
         except ValueError:
             raise click.BadParameter(f"expected JOINT=VALUE, got {item!r}", param_hint="--default-position") from None
+        if out[name] != out[name] or out[name] in (float("inf"), float("-inf")):
+            raise click.BadParameter(f"expected a finite VALUE, got {item!r}", param_hint="--default-position")
     return out
 
 
@@ -325,7 +372,7 @@ def mcap_options(*, batch: bool = False) -> Decorator:
         help="MCAP inputs cut off or damaged: use the messages before the damage (as torques --salvage)." if batch
         else "MCAP input cut off or damaged: process the messages before the damage instead of failing.")
     reorder_window = click.option(
-        "--reorder-window", type=click.FloatRange(min=0), default=defaults.REORDER_WINDOW, show_default=True,
+        "--reorder-window", type=FiniteFloatRange(min=0), default=defaults.REORDER_WINDOW, show_default=True,
         metavar="SECONDS",
         help="MCAP inputs: how far out of order messages may be (as torques --reorder-window)." if batch else
              "MCAP input: messages are sorted by time within this much stamp time (memory grows with it); one "
@@ -390,11 +437,11 @@ def retime_limit_options() -> Decorator:
                           "from the constraint but included in the reported torques."),
         click.option("--dt", type=_POSITIVE, default=defaults.RETIME_DT, show_default=True,
                      help="Output sample period, s (the last step, onto the end of the path, may be shorter)."),
-        click.option("--start-velocity", type=click.FloatRange(0, 1), default=defaults.START_VELOCITY,
+        click.option("--start-velocity", type=FiniteFloatRange(0, 1), default=defaults.START_VELOCITY,
                      show_default=True,
                      help="Path speed at the start as a fraction in [0, 1] of the fastest the velocity limits "
                           "allow there (0: start at rest)."),
-        click.option("--end-velocity", type=click.FloatRange(0, 1), default=defaults.END_VELOCITY, show_default=True,
+        click.option("--end-velocity", type=FiniteFloatRange(0, 1), default=defaults.END_VELOCITY, show_default=True,
                      help="Path speed at the end, as --start-velocity (0: stop at rest)."),
     )
 
@@ -438,7 +485,7 @@ class Rerun(OptionGroup):
 def rerun_options() -> Decorator:
     """--rerun, --spawn, --rerun-wrenches, --rerun-max-rate, --rerun-decimate (:class:`Rerun`)."""
     return options(
-        click.option("--rerun", "rerun_path", type=click.Path(dir_okay=False), metavar="FILE.rrd",
+        click.option("--rerun", "rerun_path", type=FilePath(dir_okay=False), metavar="FILE.rrd",
                      help="Also write a Rerun recording: the robot moving, and every joint's position, "
                           "velocity, acceleration, effort (computed, measured, residual, friction, limits) "
                           "over time. Open it with: rerun FILE.rrd"),
@@ -446,7 +493,7 @@ def rerun_options() -> Decorator:
                      help="Stream the recording to a newly started Rerun viewer (needs a display)."),
         click.option("--rerun-wrenches", is_flag=True,
                      help="Draw each joint's reaction force and moment as arrows in the recording."),
-        click.option("--rerun-max-rate", type=click.FloatRange(min=0.0, min_open=True), default=defaults.RERUN_MAX_RATE,
+        click.option("--rerun-max-rate", type=FiniteFloatRange(min=0.0, min_open=True), default=defaults.RERUN_MAX_RATE,
                      show_default=True, metavar="HZ",
                      help="Robot poses (and wrench arrows) per second of trajectory time in the recording."),
         click.option("--rerun-decimate", type=click.IntRange(min=1), default=defaults.RERUN_DECIMATE,
@@ -488,10 +535,11 @@ class Analysis(OptionGroup):
                                                 ("--fit-friction", self.fit_friction_path)) if path == "-"]
         if len(stdout_users) > 1:
             raise click.UsageError(f"{' and '.join(stdout_users)} cannot both write to standard output ('-')")
-        for option, path in (("--report", self.report_path), ("--fit-friction", self.fit_friction_path)):
-            folder = Path(path).parent if path and path != "-" else None
-            if folder is not None and not folder.is_dir():
-                raise click.BadParameter(f"folder '{folder}' does not exist", param_hint=option)
+        from ..io.atomic import check_writable
+
+        for path in (self.report_path, self.fit_friction_path):
+            if path and path != "-":
+                check_writable(Path(path))  # missing folder: bad input (3), as for -o; read-only: 7
 
 
 def analysis_options(*, batch: bool = False, retime: bool = False) -> Decorator:
@@ -516,7 +564,7 @@ def analysis_options(*, batch: bool = False, retime: bool = False) -> Decorator:
              "friction/ and external/ (wrenches) per joint; they sum to effort/.")
     if batch:
         return options(effort_margin, velocity_margin, components, fail_on_limit)
-    report = click.option("--report", "report_path", type=click.Path(dir_okay=False, allow_dash=True),
+    report = click.option("--report", "report_path", type=FilePath(dir_okay=False, allow_dash=True),
                           metavar="FILE.json",
                           help="Also write the run's report as JSON (schema rnecli.report/1, see the README); "
                                "'-' = stdout.")
@@ -524,7 +572,7 @@ def analysis_options(*, batch: bool = False, retime: bool = False) -> Decorator:
                                 default=defaults.TABLE_FORMAT, show_default=True,
                                 help="Layout of the summary table printed on standard error (json: the --report "
                                      "document).")
-    fit_friction = click.option("--fit-friction", "fit_friction_path", type=click.Path(dir_okay=False, allow_dash=True),
+    fit_friction = click.option("--fit-friction", "fit_friction_path", type=FilePath(dir_okay=False, allow_dash=True),
                                 metavar="FILE.toml",
                                 help="Fit each joint's viscous and Coulomb friction (and an offset) to measured − "
                                      "computed effort by least squares; write them as a --params TOML file ('-' = "

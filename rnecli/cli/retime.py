@@ -7,15 +7,15 @@ import click
 
 from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
-from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
-from .options import (Analysis, Plot, RetimeLimits, Rerun, TorqueModel, analysis_options, cache_option, model_cache,
-                      output_option, plot_option, quiet_option, rerun_options, retime_limit_options,
+from .common import check_writable_outputs, refuse_overwriting, sidecar, table_width, verdict_line, warn_model
+from .options import (Analysis, FilePath, Plot, RetimeLimits, Rerun, TorqueModel, analysis_options, cache_option,
+                      model_cache, output_option, plot_option, quiet_option, rerun_options, retime_limit_options,
                       torque_model_options)
 
 
 @click.command("retime")
-@click.argument("robot", type=click.Path(dir_okay=False))
-@click.argument("path", type=click.Path(dir_okay=False))
+@click.argument("robot", type=FilePath(dir_okay=False))
+@click.argument("path", type=FilePath(dir_okay=False))
 @output_option("Trajectory file (time, position/…, velocity/…, acceleration/… and effort/… = the torques the "
                "motion needs, per joint); its extension chooses the format (.csv, .parquet, .feather, or .mcap: "
                "JointState messages with effort = those torques, and the robot on /tf). '-' writes CSV to "
@@ -77,9 +77,10 @@ def retime_command(ctx, robot, path, output, quiet, **_):  # the other values: r
     ctx.meta["rnecli.stdout_output"] = output == "-"
     plot = Plot.from_params(ctx)
     plot.check()
-    refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path,
-                        "--report": analysis.report_path, "--plot": plot.plot_path})
+    outputs = {"-o": output, "-o (its metadata)": sidecar(output), "--rerun": rerun.rerun_path,
+               "--report": analysis.report_path, "--plot": plot.plot_path}
+    refuse_overwriting({"ROBOT": robot, "PATH": path, "--params": model_options.params}, outputs)
+    check_writable_outputs(outputs)  # before retiming, which may take long
     analysis.check_outputs(output)
     model = load_robot(robot, model_options.params, payloads=model_options.payloads(), cache=model_cache(ctx))
     warn_model(robot, model, quiet)

@@ -8,9 +8,9 @@ import click
 
 from .. import console
 from ..errors import EXIT_LIMIT_EXCEEDED
-from .common import refuse_overwriting, sidecar, table_width, verdict_line, warn_model
-from .options import (Analysis, FloatingBase, LogReading, McapInput, McapOutput, McapViewer, Performance, Plot,
-                      RetimeLimits, Rerun, RobotSource, TorqueModel, ViewerError, Window, analysis_options,
+from .common import check_writable_outputs, refuse_overwriting, sidecar, table_width, verdict_line, warn_model
+from .options import (Analysis, FloatingBase, LogReading, McapInput, McapOutput, McapViewer, Performance,
+                      Plot, RetimeLimits, Rerun, RobotSource, TorqueModel, ViewerError, Window, analysis_options,
                       cache_option, flag, floating_base_options, log_reading_options, mcap_options,
                       mcap_viewer_options, model_cache, output_option, performance_options, plot_option, quiet_option,
                       rerun_options, retime_limit_options, robot_source_options, torque_model_options, verbose_option,
@@ -111,7 +111,9 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
     \b
     Exit statuses: 0 ok; 2 bad command line; 3 bad input (nothing written); 4 a limit
     was exceeded with --fail-on-limit (the output and the report are still written);
-    1 internal error. With --retime: 5 no feasible time parameterisation (nothing written).
+    1 internal error; 7 an output cannot be written or out of resources (disk full, read-only,
+    file-size limit, out of memory); 143/129 SIGTERM/SIGHUP (as Ctrl-C, 130: nothing partial
+    is kept). With --retime: 5 no feasible time parameterisation (nothing written).
     """
     import dataclasses
     from pathlib import Path
@@ -142,11 +144,12 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
         raise click.UsageError("Missing option '-o' / '--output' (only a check-only run, with --fail-on-limit, "
                                "--report or --fit-friction, writes no output)")
     ctx.meta["rnecli.stdout_output"] = output == "-"  # (--report - is written at the end)
-    refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params},
-                       {"-o": output, "-o (its metadata)": sidecar(output) if output else None,
-                        "--report": analysis.report_path,
-                        "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path,
-                        "--plot": plot.plot_path})
+    outputs = {"-o": output, "-o (its metadata)": sidecar(output) if output else None,
+               "--report": analysis.report_path,
+               "--rerun": rerun.rerun_path, "--fit-friction": analysis.fit_friction_path,
+               "--plot": plot.plot_path}
+    refuse_overwriting({"ROBOT": robot, "TRAJECTORY": trajectory, "--params": model_options.params}, outputs)
+    check_writable_outputs(outputs)  # before loading, retiming or reading anything
     floating = FloatingBase.from_params(ctx)
     model = floating.model(load_robot(robot, model_options.params, payloads=model_options.payloads(),
                                       cache=model_cache(ctx)), robot)
@@ -225,6 +228,11 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
             console.note(f"rnecli: {recorder.description()}")
     report = session.report()
     console.note(report.format(analysis.report_format, width=table_width()))
+    if report.friction_fit:
+        from ..analysis import fit_warnings
+
+        for warning in fit_warnings(report.friction_fit):
+            console.warn(f"--fit-friction: {warning}")
     session.write(report_path=analysis.report_path, fit_path=analysis.fit_friction_path, robot=robot,
                   trajectory=trajectory)
     if plotter is not None:
