@@ -9,7 +9,8 @@ The one public face of the package; its parts import downward only:
 * :mod:`.pool` — worker processes that share a call's blocks (``threads`` ≥ 2);
 * :mod:`.mimic` — mimic joints expanded to, and generalised forces reduced from, all moving joints;
 * :mod:`.kinematics` — joint placements, body poses, energies (plain numpy);
-* :mod:`.inverse` — :func:`rnea`, :func:`inverse_dynamics`, external loads and friction.
+* :mod:`.inverse` — :func:`rnea`, :func:`inverse_dynamics`, external loads and friction;
+* :mod:`.regressor` — the joint-torque regressor Y(q, q̇, q̈), τ = Y θ, for identification.
 
 ``docs/method.md`` is the formulation as implemented, with the equation numbers the code cites.
 """
@@ -21,7 +22,9 @@ from .inverse import (DEFAULT_GRAVITY, ExternalWrench, InverseDynamicsResult, bo
 from .kinematics import body_poses, energies, joint_transforms
 from .mimic import expand_mimic, reduce_mimic
 from .recursion import kernel_source
+from .regressor import model_parameters, parameter_names, regressor
 
 __all__ = ["DEFAULT_GRAVITY", "ExternalWrench", "InverseDynamicsResult", "body_loads", "body_poses", "energies",
            "expand_mimic", "friction_torque", "inverse_dynamics", "joint_friction", "joint_transforms",
-           "kernel_source", "reduce_mimic", "rnea", "start_workers"]
+           "kernel_source", "model_parameters", "parameter_names", "reduce_mimic", "regressor", "rnea",
+           "start_workers"]
