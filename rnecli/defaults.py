@@ -43,6 +43,11 @@ START_VELOCITY = 0.0  # fraction of the fastest path speed the velocity limits a
 END_VELOCITY = 0.0
 RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
 
+# ----- identify -----
+IDENTIFY_PRIOR_WEIGHT = 1e-6  # pull towards the robot file's parameters, relative to the data's weight
+IDENTIFY_RANK_TOLERANCE = 1e-10  # eigenvalue of the column-scaled normal matrix below which a direction is lost
+IDENTIFY_POORLY_EXCITED = 0.1  # relative standard deviation above which a base parameter is poorly excited
+
 # ----- batch -----
 BATCH_OUTPUT_FORMATS = ("csv", "mcap")
 BATCH_OUTPUT_FORMAT = "csv"

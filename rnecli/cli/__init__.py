@@ -1,5 +1,5 @@
 """The ``rnecli`` command line: the group, its error handling, and one module per command
-(:mod:`.info`, :mod:`.torques`, :mod:`.batch`, :mod:`.retime`); every option is declared once, in
+(:mod:`.info`, :mod:`.torques`, :mod:`.batch`, :mod:`.retime`, :mod:`.identify`); every option is declared once, in
 :mod:`.options`. Each command parses its options into typed objects, calls the library and prints;
 heavy libraries are imported inside the command that needs them, so ``rnecli --help`` stays fast."""
 
@@ -13,6 +13,7 @@ from .. import __version__
 from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INFEASIBLE, EXIT_INTERNAL, EXIT_INTERRUPTED,
                       EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED, EXIT_USAGE, InfeasibleError, InputError)
 from .batch import batch as batch_command
+from .identify import identify_command
 from .info import info as info_command
 from .retime import retime_command
 from .torques import torques as torques_command
@@ -78,5 +79,5 @@ def main():
     """
 
 
-for command in (info_command, torques_command, batch_command, retime_command):
+for command in (info_command, torques_command, batch_command, retime_command, identify_command):
     main.add_command(command)

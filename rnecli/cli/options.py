@@ -93,6 +93,11 @@ def quiet_option(help: str) -> Decorator:
     return click.option("-q", "--quiet", is_flag=True, help=help)
 
 
+def report_option(help: str) -> Decorator:
+    return click.option("--report", "report_path", type=click.Path(dir_okay=False, allow_dash=True),
+                        metavar="FILE.json", help=help)
+
+
 def params_option(help: str = "Parameter overrides and payloads (TOML).") -> Decorator:
     return click.option("--params", type=click.Path(dir_okay=False), help=help)
 
@@ -139,9 +144,10 @@ class TorqueModel(OptionGroup):
                              degrees=self.degrees, default_position=parse_default_positions(self.default_positions))
 
 
-def torque_model_options(*, path: bool = False) -> Decorator:
+def torque_model_options(*, path: bool = False, identify: bool = False) -> Decorator:
     """--gravity … --default-position. ``path``: for ``retime``, whose input is a path of positions
-    (no derivatives to estimate, no reaction wrenches to write), with its own wording."""
+    (no derivatives to estimate, no reaction wrenches to write), with its own wording. ``identify``:
+    for ``identify`` (no loads, no reaction wrenches; --friction and --derive worded for it)."""
     gravity = click.option("--gravity", nargs=3, type=float, default=defaults.GRAVITY, show_default=True,
                            metavar="GX GY GZ", help="Gravity in the base frame, m/s².")
     wrench = click.option("--wrench", "wrench_values", multiple=True, nargs=7,
@@ -166,18 +172,47 @@ def torque_model_options(*, path: bool = False) -> Decorator:
         params = params_option("Parameter overrides and payloads (TOML); 'acceleration' per joint sets "
                                "acceleration limits.")
         return options(gravity, wrench, params, friction, degrees, default_position)
+    if identify:
+        return options(gravity, params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
+                                              "the prior, and the values of what is not identified."),
+                       _identify_friction(), _identify_derive(), _savgol_window(), _savgol_order(), degrees,
+                       default_position)
     wrenches = click.option("--wrenches", is_flag=True,
                             help="Also write each joint's reaction force and moment (child link frame).")
-    derive = click.option("--derive", type=click.Choice(defaults.DERIVE_METHODS), default=defaults.DERIVE,
-                          show_default=True,
-                          help="How to estimate missing velocities/accelerations from positions: second-order finite "
-                               "differences, cubic spline, or Savitzky–Golay smoothing (for noisy logs).")
-    window = click.option("--window", type=int, default=defaults.SAVGOL_WINDOW, show_default=True,
-                          help="Savitzky–Golay window (odd number of samples).")
-    savgol_order = click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
-                                help="Savitzky–Golay polynomial degree.")
+    derive = _derive_option("How to estimate missing velocities/accelerations from positions: second-order finite "
+                            "differences, cubic spline, or Savitzky–Golay smoothing (for noisy logs).")
+    window = _savgol_window()
+    savgol_order = _savgol_order()
     return options(gravity, wrench, params_option(), friction, wrenches, derive, window, savgol_order, degrees,
                    default_position)
+
+
+def _derive_option(help: str) -> Decorator:
+    return click.option("--derive", type=click.Choice(defaults.DERIVE_METHODS), default=defaults.DERIVE,
+                        show_default=True, help=help)
+
+
+def _identify_derive() -> Decorator:
+    return _derive_option("How to estimate velocities/accelerations a log lacks. From logged positions alone use "
+                          "savgol (with a --window wide enough to smooth the noise; central differences amplify "
+                          "position noise in q̈ by 1/dt² and bias the fit); a warning says when the q̈ noise "
+                          "makes the result doubtful.")
+
+
+def _identify_friction() -> Decorator:
+    return click.option("--friction/--no-friction", default=defaults.FRICTION, show_default=True,
+                        help="The model has viscous and Coulomb joint friction (identified, unless --only). "
+                             "--no-friction: none, neither identified nor in the model.")
+
+
+def _savgol_window() -> Decorator:
+    return click.option("--window", type=int, default=defaults.SAVGOL_WINDOW, show_default=True,
+                        help="Savitzky–Golay window (odd number of samples).")
+
+
+def _savgol_order() -> Decorator:
+    return click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
+                        help="Savitzky–Golay polynomial degree.")
 
 
 def parse_default_positions(values) -> dict[str, float]:
@@ -452,10 +487,8 @@ def analysis_options(*, batch: bool = False) -> Decorator:
              "friction/ and external/ (wrenches) per joint; they sum to effort/.")
     if batch:
         return options(effort_margin, velocity_margin, components, fail_on_limit)
-    report = click.option("--report", "report_path", type=click.Path(dir_okay=False, allow_dash=True),
-                          metavar="FILE.json",
-                          help="Also write the run's report as JSON (schema rnecli.report/1, see the README); "
-                               "'-' = stdout.")
+    report = report_option("Also write the run's report as JSON (schema rnecli.report/1, see the README); "
+                           "'-' = stdout.")
     table_format = click.option("--table-format", "report_format", type=click.Choice(defaults.TABLE_FORMATS),
                                 default=defaults.TABLE_FORMAT, show_default=True,
                                 help="Layout of the summary table printed on standard error (json: the --report "
@@ -498,4 +531,48 @@ def performance_options() -> Decorator:
                      metavar="SAMPLES",
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
                           "file's length (results do not depend on it)."),
+    )
+
+
+# ----- identify ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Identify(OptionGroup):
+    """What ``identify`` identifies and reports (see :class:`rnecli.identify.IdentifyOptions`)."""
+
+    fix: tuple[str, ...] = ()
+    only: tuple[str, ...] = ()
+    inertia: bool = True
+    offsets: bool = False
+    validate: tuple[str, ...] = ()
+    report_path: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def settings(self, friction: bool):
+        """The library's :class:`~rnecli.identify.IdentifyOptions`; ``friction``: the model has friction."""
+        from ..identify import IdentifyOptions
+
+        return IdentifyOptions(friction=friction, inertia=self.inertia, model_friction=friction, fix=tuple(self.fix),
+                               only=tuple(self.only), offsets=self.offsets)
+
+
+def identify_options() -> Decorator:
+    return options(
+        click.option("--validate", multiple=True, type=click.Path(dir_okay=False), metavar="LOG",
+                     help="A held-out log (not fitted): the report gives the residual RMS on it before and after. "
+                          "Repeatable."),
+        click.option("--fix", multiple=True, metavar="LINK",
+                     help="Hold the body of LINK (its moving link and the links fixed to it) at the robot file's "
+                          "values. Repeatable."),
+        click.option("--only", multiple=True, metavar="LINK",
+                     help="Identify the body of LINK alone (e.g. a payload on the tool: --only tool0); every "
+                          "other parameter, friction included, is held at the robot file's values. Repeatable."),
+        click.option("--inertia/--no-inertia", default=True, show_default=True,
+                     help="Identify the bodies' inertial parameters; --no-inertia identifies friction only."),
+        click.option("--offsets", is_flag=True,
+                     help="Also fit a constant effort offset per joint (sensor bias); reported, not a model "
+                          "parameter."),
+        report_option("Write the identification report as JSON (schema rnecli.identify/1; '-' = standard "
+                      "output)."),
     )

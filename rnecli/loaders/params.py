@@ -12,6 +12,12 @@ mass = 2.4                   # kg
 com = [0.0, 0.0, -0.05]      # m, link frame
 inertia = [0.02, 0.0, 0.0, 0.02, 0.0, 0.01]   # ixx ixy ixz iyy iyz izz, kg·m², about the CoM
 
+[link.arm7_link7]            # merged = true: the values are the whole body of the link — the link
+merged = true                # and every link fixed below it — whose own inertial data become zero
+mass = 3.1                   # (their frames stay); what `rnecli identify` writes. Needs mass, com and
+com = [0.0, 0.01, 0.04]      # inertia. Payloads of the same file are still added on top.
+inertia = [0.02, 0.0, 0.0, 0.02, 0.0, 0.01]
+
 [[payload]]                  # adds to a link, never replaces: a point mass or a full rigid body
 link = "arm7_tcp"
 mass = 1.5                   # kg
@@ -33,7 +39,7 @@ from ..model import JointSpec, LinkSpec, RobotDescription
 from .toml_values import inertia_matrix, number, read_toml, vector
 
 JOINT_FIELDS = ("damping", "friction", "armature", "effort", "velocity", "acceleration", "lower", "upper")
-LINK_FIELDS = ("mass", "com", "inertia")
+LINK_FIELDS = ("mass", "com", "inertia", "merged")
 PAYLOAD_FIELDS = ("link", "mass", "offset", "inertia")
 
 
@@ -85,9 +91,12 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
     for name in link_tables:
         if name not in links:
             raise InputError(source, f"[link.{name}]", f"no such link in {description.source}")
+    zeroed = _merged_links(source, description, link_tables)
     for link in description.links:
         table = link_tables.get(link.name)
         if table is None:
+            if link.name in zeroed:  # inside a merged body given whole: its share is in the body's values
+                link = dataclasses.replace(link, mass=0.0, com=[0.0, 0.0, 0.0], inertia=None, inertia_rotation=None)
             new_links.append(link)
             continue
         where = f"[link.{link.name}]"
@@ -95,6 +104,13 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
         if bad:
             raise InputError(source, f"{where}, field '{bad[0]}'",
                              f"unknown (expected one of {', '.join(LINK_FIELDS)})")
+        merged = table.get("merged", False)
+        if not isinstance(merged, bool):
+            raise InputError(source, f"{where}, field 'merged'", f"expected true or false, got {merged!r}")
+        missing = [key for key in LINK_FIELDS[:3] if key not in table]
+        if merged and missing:
+            raise InputError(source, f"{where}, field '{missing[0]}'", "required with merged = true (the whole "
+                             "body's mass, com and inertia)")
         mass = number(source, where, table, "mass", link.mass)
         if mass < 0:
             raise InputError(source, f"{where}, field 'mass'", f"expected a mass ≥ 0 kg, got {mass}")
@@ -130,3 +146,27 @@ def apply_params(description: RobotDescription, path) -> RobotDescription:
         new_joints.append(JointSpec(name=f"{payload_name}_fixed", kind="fixed", parent=link_name,
                                     child=payload_name))
     return RobotDescription(description.name, new_links, new_joints, description.source)
+
+
+def _merged_links(source, description: RobotDescription, link_tables: dict) -> set[str]:
+    """Links whose inertial data a ``merged = true`` table replaces: every link fixed (directly or through
+    other fixed joints) below a link given with ``merged = true``. A table of its own for one of them
+    would be contradictory: an error."""
+    children: dict[str, list[str]] = {}
+    for joint in description.joints:
+        if joint.kind == "fixed":
+            children.setdefault(joint.parent, []).append(joint.child)
+    zeroed: dict[str, str] = {}
+    for name, table in link_tables.items():
+        if not isinstance(table, dict) or table.get("merged") is not True:
+            continue
+        stack = list(children.get(name, []))
+        while stack:
+            link = stack.pop()
+            zeroed[link] = name
+            stack.extend(children.get(link, []))
+    for link, owner in zeroed.items():
+        if link in link_tables:
+            raise InputError(source, f"[link.{link}]", f"the link is part of the merged body given by "
+                             f"[link.{owner}] (merged = true): give its data there")
+    return set(zeroed)

@@ -1,0 +1,659 @@
+"""Parameter identification from logs with measured effort: τ_measured = Y(q, q̇, q̈) θ + armature·q̈.
+
+θ holds, per moving body, the ten standard inertial parameters (R.1) (mass, first moment m·c and
+inertia about the body origin, body frame = the child link frame of its joint, fixed links merged in)
+and, per moving joint, viscous damping b (N·m·s/rad or N·s/m) and Coulomb friction c (N·m or N),
+with optionally a constant offset per independent joint (N·m or N; not a model parameter). The
+regressor Y is :func:`rnecli.dynamics.regressor`; armature is known (the robot file's) and subtracted.
+
+The steps, all on the normal equations, so memory does not grow with the logs:
+
+1. Streaming: per independent joint j, G_j = Σ Y_jᵀ Y_j, b_j = Σ Y_jᵀ y_j, Σ y_j² over every chunk of
+   every log (y = measured − known part); the residual of the robot file's model is summed alongside.
+2. Weights: each joint's noise σ_j from the residual of an unweighted fit; then G = Σ G_j / σ_j².
+3. Base parameters: the numerical rank of the column-scaled G (eigenvalues), and which standard
+   parameters carry the independent directions (QR with column pivoting of G's square root); the others
+   are linear combinations of them: β = θ_B + K θ_D.
+4. Least squares on β (the fit; its covariance G_BB⁻¹ gives each base parameter's standard deviation).
+5. Physically consistent standard parameters: minimise the same weighted residual (plus a tiny pull
+   towards the robot file's values, which fixes the directions the data cannot see) over bodies
+   parameterised by the log-Cholesky factor of their pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]]
+   = U Uᵀ, so every body has m > 0, a positive definite inertia satisfying the triangle inequality
+   (J ≻ 0); friction is kept ≥ 0. Solved with scipy's ``least_squares``.
+
+Rank-deficient data (a joint that never moves, a log too short) is an :class:`InputError` naming
+what the logs cannot identify, never a silent wrong answer.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from . import defaults
+from .dynamics import parameter_names, regressor
+from .dynamics.regressor import body_parameters, inertial_from_parameters, known_torque, model_parameters
+from .errors import InputError
+from .model import RobotModel
+
+#: samples per regressor evaluation: Y is (T, dof, P) floats, so this bounds the working memory
+REGRESSOR_BLOCK = 4096
+#: Levenberg–Marquardt evaluations per start of the consistent projection (it plateaus well before)
+MAX_EVALUATIONS = 600
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """What is identified. ``friction``: viscous and Coulomb friction of every moving joint
+    (else they are held at the robot file's values, or absent with ``model_friction=False``);
+    ``inertia``: inertial parameters of the moving bodies; ``fix``: links whose bodies are held at
+    the file's values; ``only``: identify the bodies of these links alone (friction held too);
+    ``offsets``: fit a constant offset per joint; ``prior_weight``: the pull towards the file's
+    values, relative to the data (small: it only decides what the data cannot)."""
+
+    friction: bool = True
+    inertia: bool = True
+    model_friction: bool = True
+    fix: tuple[str, ...] = ()
+    only: tuple[str, ...] = ()
+    offsets: bool = False
+    prior_weight: float = defaults.IDENTIFY_PRIOR_WEIGHT
+    rank_tolerance: float = defaults.IDENTIFY_RANK_TOLERANCE
+    poorly_excited: float = defaults.IDENTIFY_POORLY_EXCITED
+
+
+class NormalEquations:
+    """Per-joint normal equations of y ≈ Y_free θ_free, summed chunk by chunk; also the sum of squares of
+    the robot file's residual (measured − model τ) and each joint's range of motion."""
+
+    def __init__(self, dof: int, n_free: int):
+        self.G = np.zeros((dof, n_free, n_free))
+        self.b = np.zeros((dof, n_free))
+        self.yy = np.zeros(dof)
+        self.before = np.zeros(dof)
+        self.samples = 0
+        self.qd_abs_max = np.zeros(dof)
+        self.q_min = np.full(dof, np.inf)
+        self.q_max = np.full(dof, -np.inf)
+
+    def add(self, Y: np.ndarray, y: np.ndarray, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
+        for j in range(Y.shape[1]):
+            Yj = np.ascontiguousarray(Y[:, j])
+            self.G[j] += Yj.T @ Yj
+            self.b[j] += Yj.T @ y[:, j]
+        self.yy += (y * y).sum(axis=0)
+        self.before += (residual_before * residual_before).sum(axis=0)
+        self.samples += y.shape[0]
+        self.qd_abs_max = np.maximum(self.qd_abs_max, np.abs(qd).max(axis=0))
+        self.q_min = np.minimum(self.q_min, q.min(axis=0))
+        self.q_max = np.maximum(self.q_max, q.max(axis=0))
+
+    def rss(self, theta: np.ndarray) -> np.ndarray:
+        """(dof,) Σ (y − Y θ)² per joint, from the normal equations."""
+        Gt = np.einsum("jab,b->ja", self.G, theta)
+        return np.maximum(self.yy - 2.0 * self.b @ theta + Gt @ theta, 0.0)
+
+
+@dataclass
+class Layout:
+    """Which standard parameters are identified (``free``) and which are known (``fixed``)."""
+
+    names: tuple[str, ...]
+    theta_prior: np.ndarray  # (P,) the robot file's values; offsets 0
+    free: np.ndarray  # (P,) bool
+    bodies: tuple[int, ...]  # free bodies (each with its ten parameters free)
+    friction_columns: np.ndarray  # indices of free friction parameters
+    n_std: int  # columns of the regressor (10 n + 2 n with friction); offsets follow
+
+    @property
+    def free_index(self) -> np.ndarray:
+        return np.flatnonzero(self.free)
+
+
+def parameter_layout(model: RobotModel, options: IdentifyOptions, source: str | None) -> Layout:
+    """Free and fixed parameters from ``options`` (unknown or base-fixed links are bad input)."""
+    n, dof = model.n_joints, model.dof
+    with_friction = options.model_friction
+    names = list(parameter_names(model, with_friction))
+    theta = model_parameters(model, with_friction)
+    n_std = theta.size
+    if options.offsets:
+        names += [f"{name}.offset" for name in model.independent_names]
+        theta = np.concatenate([theta, np.zeros(dof)])
+    free = np.zeros(theta.size, dtype=bool)
+
+    def body_of(link: str, flag: str) -> int:
+        if link not in model.frames:
+            raise InputError(source, f"{flag} {link}", f"no such link in the robot (links: {', '.join(model.frames)})")
+        body = model.frames[link].body
+        if body < 0:
+            raise InputError(source, f"{flag} {link}", "the link is fixed to the base: it moves with no joint, so "
+                             "nothing of it can be identified")
+        return body
+
+    fixed = {body_of(link, "--fix") for link in options.fix}
+    if options.only:
+        bodies = sorted({body_of(link, "--only") for link in options.only} - fixed)
+    elif options.inertia:
+        bodies = [b for b in range(n) if b not in fixed]
+    else:
+        bodies = []
+    for b in bodies:
+        free[10 * b:10 * b + 10] = True
+    friction_columns = np.arange(10 * n, 12 * n) if (with_friction and options.friction and not options.only) \
+        else np.array([], dtype=int)
+    free[friction_columns] = True
+    if options.offsets:
+        free[n_std:] = True
+    if not free.any():
+        raise InputError(source, "options", "nothing to identify (every body is fixed and friction is off)")
+    return Layout(tuple(names), theta, free, tuple(bodies), friction_columns, n_std)
+
+
+@dataclass
+class BaseParameters:
+    """The identifiable combinations: ``independent`` standard parameters (indices into the free ones)
+    with ``K`` such that β = θ_B + K θ_D (``dependent``)."""
+
+    independent: np.ndarray
+    dependent: np.ndarray
+    K: np.ndarray
+    rank: int
+
+    def describe(self, free_names: Sequence[str], terms: int = 4) -> list[str]:
+        out = []
+        for k, i in enumerate(self.independent):
+            parts = [free_names[i]]
+            row = self.K[k]
+            order = np.argsort(-np.abs(row))
+            shown = [d for d in order[:terms] if abs(row[d]) > 1e-9 * max(1.0, np.abs(row).max())]
+            for d in shown:
+                parts.append(f"{'+' if row[d] > 0 else '−'} {abs(row[d]):.4g}·{free_names[self.dependent[d]]}")
+            more = int((np.abs(row) > 1e-9).sum()) - len(shown)
+            out.append(" ".join(parts) + (f" + … ({more} more)" if more > 0 else ""))
+        return out
+
+
+def base_parameters(G: np.ndarray, tolerance: float) -> BaseParameters:
+    """Base parameters of the normal matrix ``G`` (free × free): numerical rank from the eigenvalues of the
+    column-scaled G (relative ``tolerance``), independent columns by QR with column pivoting of its
+    square root, and K = R₁₁⁻¹ R₁₂ (unscaled)."""
+    import scipy.linalg
+
+    d = np.sqrt(np.diag(G))
+    live = d > 0
+    scale = np.where(live, d, 1.0)
+    Gn = G / np.outer(scale, scale)
+    s, V = np.linalg.eigh(Gn)
+    s_max = max(s.max(), 1e-300)
+    keep = s > tolerance * s_max
+    rank = int(keep.sum())
+    R = np.sqrt(s[keep])[:, None] * V[:, keep].T  # Gn = Rᵀ R
+    _, r, pivots = scipy.linalg.qr(R, pivoting=True, mode="economic")
+    independent = pivots[:rank]
+    dependent = pivots[rank:]
+    Kn = scipy.linalg.solve_triangular(r[:rank, :rank], r[:rank, rank:]) if dependent.size else np.zeros((rank, 0))
+    K = Kn / scale[independent][:, None] * scale[dependent][None, :]
+    order = np.argsort(independent)
+    return BaseParameters(independent[order], dependent, K[order], rank)
+
+
+@dataclass
+class JointFit:
+    name: str
+    rms_before: float
+    rms_after: float
+    noise: float
+    validate_rms_before: float | None = None
+    validate_rms_after: float | None = None
+
+
+@dataclass
+class IdentificationResult:
+    """The identified model and the report's figures."""
+
+    model: RobotModel  # the robot with the identified parameters
+    theta: np.ndarray  # (P,) all parameters, identified and fixed, in ``names`` order
+    names: tuple[str, ...]
+    free: np.ndarray
+    bodies: tuple[int, ...]
+    friction_columns: np.ndarray
+    base: list[str]  # each base parameter as a combination of standard ones
+    base_values: np.ndarray
+    base_rel_std: np.ndarray
+    poorly_excited: list[str]
+    condition_number: float
+    structural_rank: int
+    joints: list[JointFit]
+    samples: int
+    validate_samples: int
+    offsets: np.ndarray | None
+    logs: tuple[str, ...] = ()
+    validate: tuple[str, ...] = ()
+    warnings: list[str] = field(default_factory=list)
+
+    def report_dict(self) -> dict:
+        def num(x):
+            return None if x is None or not math.isfinite(x) else float(x)
+        return {
+            "schema": "rnecli.identify/1", "logs": list(self.logs), "validate": list(self.validate),
+            "samples": self.samples, "validate_samples": self.validate_samples,
+            "identified_parameters": int(self.free.sum()), "base_parameters": len(self.base),
+            "structural_base_parameters": self.structural_rank,
+            "condition_number": num(self.condition_number),
+            "base": [{"combination": c, "value": float(v), "relative_std": num(s)}
+                     for c, v, s in zip(self.base, self.base_values, self.base_rel_std)],
+            "poorly_excited": self.poorly_excited,
+            "joints": [{"name": j.name, "noise": num(j.noise), "rms_before": num(j.rms_before),
+                        "rms_after": num(j.rms_after), "validate_rms_before": num(j.validate_rms_before),
+                        "validate_rms_after": num(j.validate_rms_after)} for j in self.joints],
+            "bodies": [{"link": self.model.link_names[b], "mass": float(self.model.mass[b]),
+                        "com": self.model.com[b].tolist(), "inertia": _six(self.model.inertia[b])}
+                       for b in self.bodies],
+            "warnings": self.warnings,
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.report_dict(), indent=2)
+
+
+def _six(inertia: np.ndarray) -> list[float]:
+    """ixx ixy ixz iyy iyz izz."""
+    return [float(inertia[0, 0]), float(inertia[0, 1]), float(inertia[0, 2]), float(inertia[1, 1]),
+            float(inertia[1, 2]), float(inertia[2, 2])]
+
+
+# ----- streaming accumulation ---------------------------------------------------------------------
+
+
+def accumulate(model: RobotModel, layout: Layout, chunks: Iterable, options, *, source: str | None = None,
+               progress: Callable[[int], None] | None = None) -> NormalEquations:
+    """Normal equations over the torque chunks of one or more logs (:func:`rnecli.pipeline.torque_chunks`
+    results, whose trajectory carries measured effort). ``options``: the run's TorqueOptions (gravity)."""
+    free = layout.free_index
+    fixed = np.flatnonzero(~layout.free)
+    theta_fixed = layout.theta_prior[fixed]
+    dof = model.dof
+    acc = NormalEquations(dof, free.size)
+    from threadpoolctl import threadpool_limits
+
+    # The products here are (4096 × P)ᵀ(4096 × P) with P ~ 100: too small for BLAS threads, which
+    # spin and, on a loaded machine, make each product tens of times slower.
+    with threadpool_limits(limits=1, user_api="blas"):
+        _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress)
+    if acc.samples == 0:
+        raise InputError(source, None, "no samples")
+    return acc
+
+
+def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress) -> None:
+    dof = model.dof
+    for chunk in chunks:
+        traj = chunk.trajectory
+        if traj.effort is None or not np.all(np.isfinite(traj.effort)):
+            raise InputError(traj.source or source, "header", "identification needs measured effort: expected "
+                             "'effort/<joint>' columns (MCAP: JointState effort) for every joint")
+        for start in range(0, traj.n_samples, REGRESSOR_BLOCK):
+            stop = min(start + REGRESSOR_BLOCK, traj.n_samples)
+            q, qd, qdd = (a[start:stop] for a in (traj.position, traj.velocity, traj.acceleration))
+            Y = regressor(model, q, qd, qdd, gravity=options.gravity, friction=layout.n_std > 10 * model.n_joints)
+            if layout.theta_prior.size > layout.n_std:
+                Y = np.concatenate([Y, np.broadcast_to(np.eye(dof), (stop - start, dof, dof))], axis=2)
+            y = traj.effort[start:stop] - known_torque(model, qdd)
+            if fixed.size:
+                y = y - Y[:, :, fixed] @ theta_fixed
+            acc.add(Y[:, :, free], y, traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd)
+        if progress is not None:
+            progress(traj.n_samples)
+
+
+def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float, seed: int = 0) -> int:
+    """How many base parameters the model has at all: the rank on random, generic states."""
+    rng = np.random.default_rng(seed)
+    free = layout.free_index
+    dof = model.dof
+    T = max(256, 8 * free.size // max(dof, 1))
+    lower = np.where(np.isfinite(model.lower[model.independent]), model.lower[model.independent], -np.pi)
+    upper = np.where(np.isfinite(model.upper[model.independent]), model.upper[model.independent], np.pi)
+    q = rng.uniform(lower, upper, size=(T, dof))
+    qd, qdd = rng.normal(size=(T, dof)), rng.normal(size=(T, dof))
+    Y = regressor(model, q, qd, qdd, gravity=gravity, friction=layout.n_std > 10 * model.n_joints)
+    if layout.theta_prior.size > layout.n_std:
+        Y = np.concatenate([Y, np.broadcast_to(np.eye(dof), (T, dof, dof))], axis=2)
+    Yf = Y[:, :, free].reshape(-1, free.size)
+    return base_parameters(Yf.T @ Yf, tolerance).rank
+
+
+# ----- estimation --------------------------------------------------------------------------------
+
+
+def _weighted(acc: NormalEquations, weights: np.ndarray):
+    return np.einsum("j,jab->ab", weights, acc.G), np.einsum("j,ja->a", weights, acc.b)
+
+
+def _solve_base(G, b, base: BaseParameters) -> np.ndarray:
+    """Least squares with θ_D = 0: the free θ whose θ_B are the base parameters' values."""
+    theta = np.zeros(G.shape[0])
+    B = base.independent
+    theta[B] = np.linalg.solve(G[np.ix_(B, B)], b[B])
+    return theta
+
+
+def _upper_cholesky(J: np.ndarray) -> np.ndarray:
+    """U upper triangular with J = U Uᵀ (J symmetric positive definite)."""
+    flip = J[::-1, ::-1]
+    L = np.linalg.cholesky(flip)
+    return L[::-1, ::-1]
+
+
+def _pseudo_inertia(theta10: np.ndarray) -> np.ndarray:
+    m, h = theta10[0], theta10[1:4]
+    xx, xy, yy, xz, yz, zz = theta10[4:]
+    Io = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    J = np.zeros((4, 4))
+    J[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
+    J[:3, 3] = J[3, :3] = h
+    J[3, 3] = m
+    return J
+
+
+def _from_pseudo_inertia(J: np.ndarray) -> np.ndarray:
+    Sigma = J[:3, :3]
+    Io = np.trace(Sigma) * np.eye(3) - Sigma
+    return np.array([J[3, 3], J[0, 3], J[1, 3], J[2, 3], Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]])
+
+
+_TRIU = np.triu_indices(4)
+
+
+def _is_consistent(theta10: np.ndarray, margin: float = 1e-9) -> bool:
+    """The pseudo-inertia is positive definite (mass > 0, inertia positive definite, triangle inequality)."""
+    s = np.linalg.eigvalsh(_pseudo_inertia(theta10))
+    return bool(s.min() > margin * max(s.max(), 1e-300))
+
+
+def _log_cholesky(theta10: np.ndarray) -> np.ndarray:
+    """10 numbers: the log of U's diagonal and its off-diagonal entries, J = U Uᵀ; a J that is not
+    positive definite is first moved to the nearest one with eigenvalues ≥ a small fraction of its largest."""
+    J = _pseudo_inertia(theta10)
+    s, V = np.linalg.eigh(J)
+    floor = max(s.max(), 1e-9) * 1e-6
+    if s.min() < floor:
+        J = (V * np.maximum(s, floor)) @ V.T
+    U = _upper_cholesky(J)
+    phi = U[_TRIU].copy()
+    diagonal = _TRIU[0] == _TRIU[1]
+    phi[diagonal] = np.log(phi[diagonal])
+    return phi
+
+
+def _from_log_cholesky(phi: np.ndarray, jacobian: bool = False):
+    """θ_b (10,) from the log-Cholesky numbers; with ``jacobian``, also dθ_b/dφ (10, 10)."""
+    U = np.zeros((4, 4))
+    values = phi.copy()
+    diagonal = _TRIU[0] == _TRIU[1]
+    values[diagonal] = np.exp(np.minimum(values[diagonal], 50.0))  # a step that far out only needs to be finite
+    U[_TRIU] = values
+    theta = _from_pseudo_inertia(U @ U.T)
+    if not jacobian:
+        return theta
+    D = np.empty((10, 10))
+    for k, (a, c) in enumerate(zip(*_TRIU)):
+        dU = np.zeros((4, 4))
+        dU[a, c] = values[k] if a == c else 1.0  # d exp(φ)/dφ = exp(φ)
+        dJ = dU @ U.T + U @ dU.T
+        D[:, k] = _from_pseudo_inertia(dJ)
+    return theta, D
+
+
+def consistent_parameters(G, b, prior, layout: Layout, prior_weight: float) -> np.ndarray:
+    """Free θ minimising θᵀGθ − 2bᵀθ + w Σ D_k² (θ_k − prior_k)² with every free body physically
+    consistent (log-Cholesky, see the module docstring) and friction ≥ 0."""
+    from scipy.optimize import least_squares
+
+    free = layout.free_index
+    position = {int(k): i for i, k in enumerate(free)}
+    body_slices = [np.array([position[10 * bb + k] for k in range(10)]) for bb in layout.bodies]
+    in_body = np.zeros(free.size, dtype=bool)
+    for sl in body_slices:
+        in_body[sl] = True
+    other = np.flatnonzero(~in_body)
+    s, V = np.linalg.eigh(G)
+    keep = s > 1e-14 * max(s.max(), 1e-300)
+    root = np.sqrt(s[keep])
+    A = root[:, None] * V[:, keep].T  # A θ − c has |·|² = θᵀGθ − 2bᵀθ + const
+    c = (V[:, keep].T @ b) / root
+    diag = np.diag(G)
+    D = np.sqrt(diag + 1e-3 * max(diag.mean(), 1e-300)) * math.sqrt(prior_weight)
+    nb = 10 * len(body_slices)
+    # Friction ≥ 0 as the square of a free number, so that the problem has no bounds and Levenberg–
+    # Marquardt (MINPACK) solves it; a log-Cholesky body needs no bound at all.
+    squared = np.isin(free[other], layout.friction_columns)
+
+    def unpack(x, jacobian=False):
+        theta = np.empty(free.size)
+        dtheta = np.zeros((free.size, x.size)) if jacobian else None
+        for k, sl in enumerate(body_slices):
+            if jacobian:
+                theta[sl], block = _from_log_cholesky(x[10 * k:10 * k + 10], True)
+                dtheta[np.ix_(sl, np.arange(10 * k, 10 * k + 10))] = block
+            else:
+                theta[sl] = _from_log_cholesky(x[10 * k:10 * k + 10])
+        rest = x[nb:]
+        theta[other] = np.where(squared, rest * rest, rest)
+        if jacobian:
+            dtheta[other, nb + np.arange(other.size)] = np.where(squared, 2.0 * rest, 1.0)
+        return theta, dtheta
+
+    def residual(x):
+        theta, _ = unpack(x)
+        return np.concatenate([A @ theta - c, D * (theta - prior)])
+
+    def jac(x):
+        _, dtheta = unpack(x, True)
+        return np.concatenate([A @ dtheta, D[:, None] * dtheta])
+
+    # The unconstrained minimum of the same objective (the data's fit, the ill-determined directions
+    # pulled to the prior): the answer itself when it is consistent, else a start near it.
+    theta0 = np.linalg.solve(G + np.diag(D * D), b + D * D * prior)
+    if all(_is_consistent(theta0[sl]) for sl in body_slices) and not np.any(theta0[other][squared] < 0):
+        return theta0  # the fit closest to the prior is consistent already: nothing to project
+    # Two starts, the better optimum kept: the unconstrained fit (projected to consistent), and the
+    # prior (consistent by construction); the fit's start can be far off for a body the data barely sees.
+    best = None
+    for start_theta in (theta0, prior):
+        rest = start_theta[other]
+        rest = np.where(squared, np.sqrt(np.maximum(rest, 1e-6 * max(np.abs(rest).max(initial=0.0), 1e-3))), rest)
+        x0 = np.concatenate([_log_cholesky(start_theta[sl]) for sl in body_slices] + [rest])
+        # Tolerances: the data term is a χ² of ~samples·joints; 1e-10 of it is far below what noise moves.
+        solution = least_squares(residual, x0, jac=jac, method="lm", x_scale="jac", ftol=1e-10, xtol=1e-10,
+                                 gtol=1e-10, max_nfev=MAX_EVALUATIONS)
+        if np.isfinite(solution.cost) and (best is None or solution.cost < best.cost):
+            best = solution
+        if best is not None and best.status > 0:
+            break  # converged from the fit's side: the prior's start is not needed
+    assert best is not None
+    return unpack(best.x)[0]
+
+
+def identify(model: RobotModel, fit: NormalEquations, layout: Layout, options: IdentifyOptions, gravity, *,
+             validate: NormalEquations | None = None, source: str | None = None,
+             logs: Sequence[str] = (), validate_logs: Sequence[str] = ()) -> IdentificationResult:
+    """Weighted least squares on the base parameters, then the physically consistent standard ones."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # small dense problems: BLAS threads only spin
+        return _identify(model, fit, layout, options, gravity, validate=validate, source=source, logs=logs,
+                         validate_logs=validate_logs)
+
+
+def _identify(model, fit, layout, options, gravity, *, validate, source, logs, validate_logs) -> IdentificationResult:
+    free = layout.free_index
+    free_names = [layout.names[k] for k in free]
+    dof = model.dof
+    names = model.independent_names
+    prior = layout.theta_prior[free]
+    N = fit.samples
+    # 1. unweighted fit, for each joint's noise
+    G, b = _weighted(fit, np.ones(dof))
+    base = base_parameters(G, options.rank_tolerance)
+    expected = structural_rank(model, layout, gravity, options.rank_tolerance)
+    if base.rank < expected:
+        raise InputError(source, "logs", _rank_message(model, fit, base, expected, free_names, G, options))
+    theta = _solve_base(G, b, base)
+    noise = np.sqrt(fit.rss(theta) / max(N - base.rank / dof, 1.0))
+    warnings = []
+    floor = 1e-9 * max(float(np.sqrt(fit.yy / N).max()), 1e-300)
+    if np.any(noise <= floor):
+        warnings.append("some joints fit exactly (no noise): weights taken equal for them")
+    weights = 1.0 / np.maximum(noise, floor) ** 2
+    # 2. weighted by each joint's noise (iterated once more with the weighted fit's residual)
+    for _ in range(2):
+        G, b = _weighted(fit, weights)
+        base = base_parameters(G, options.rank_tolerance)
+        theta = _solve_base(G, b, base)
+        noise = np.sqrt(fit.rss(theta) / max(N - base.rank / dof, 1.0))
+        weights = 1.0 / np.maximum(noise, floor) ** 2
+    G, b = _weighted(fit, weights)
+    B = base.independent
+    GBB = G[np.ix_(B, B)]
+    covariance = np.linalg.inv(GBB)
+    beta = theta[B]
+    std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(beta != 0, std / np.abs(beta), np.inf)
+    described = base.describe(free_names)
+    poorly = [d for d, r in zip(described, rel) if not r <= options.poorly_excited]
+    # condition number of the base regressor (weighted, unscaled columns)
+    eig = np.linalg.eigvalsh(GBB)
+    condition = float(np.sqrt(eig.max() / eig.min())) if eig.min() > 0 else math.inf
+    # 3. physically consistent standard parameters
+    theta_free = consistent_parameters(G, b, prior, layout, options.prior_weight)
+    theta_all = layout.theta_prior.copy()
+    theta_all[free] = theta_free
+    identified = apply_parameters(model, theta_all, layout)
+    joints = []
+    after = fit.rss(theta_free)
+    for j, name in enumerate(names):
+        jf = JointFit(name, float(np.sqrt(fit.before[j] / N)), float(np.sqrt(after[j] / N)), float(noise[j]))
+        if validate is not None and validate.samples:
+            Nv = validate.samples
+            jf.validate_rms_before = float(np.sqrt(validate.before[j] / Nv))
+            jf.validate_rms_after = float(np.sqrt(validate.rss(theta_free)[j] / Nv))
+        joints.append(jf)
+    offsets = theta_all[layout.n_std:] if theta_all.size > layout.n_std else None
+    return IdentificationResult(
+        model=identified, theta=theta_all, names=layout.names, free=layout.free, bodies=layout.bodies,
+        friction_columns=layout.friction_columns, base=described, base_values=beta, base_rel_std=rel,
+        poorly_excited=poorly, condition_number=condition, structural_rank=expected, joints=joints,
+        samples=N, validate_samples=0 if validate is None else validate.samples, offsets=offsets,
+        logs=tuple(logs), validate=tuple(validate_logs), warnings=warnings)
+
+
+def _rank_message(model, fit, base, expected, free_names, G, options) -> str:
+    """What the logs cannot identify: the joints that never moved, and the parameters in the lost directions."""
+    still = [name for j, name in enumerate(model.independent_names)
+             if fit.qd_abs_max[j] == 0.0 or fit.q_max[j] - fit.q_min[j] <= 1e-9 * max(1.0, abs(fit.q_max[j]))]
+    d = np.sqrt(np.diag(G))
+    scale = np.where(d > 0, d, 1.0)
+    s, V = np.linalg.eigh(G / np.outer(scale, scale))
+    null = V[:, s <= options.rank_tolerance * max(s.max(), 1e-300)]
+    weight = (null * null).sum(axis=1)
+    zero = [free_names[k] for k in np.flatnonzero(d == 0)]
+    suspects = zero or [free_names[k] for k in np.argsort(-weight)[:8] if weight[k] > 0.5]
+    parts = [f"rank-deficient data: the logs determine {base.rank} of the model's {expected} base parameters"]
+    if still:
+        parts.append(f"joint(s) {', '.join(repr(n) for n in still)} never move")
+    if suspects:
+        parts.append(f"not identifiable: {', '.join(suspects[:12])}{' …' if len(suspects) > 12 else ''}")
+    parts.append("add motion that excites them (see rnecli excite), or hold them with --fix LINK / --only LINK / "
+                 "--no-inertia")
+    return "; ".join(parts)
+
+
+# ----- the identified model and its TOML ----------------------------------------------------------
+
+
+def apply_parameters(model: RobotModel, theta: np.ndarray, layout: Layout) -> RobotModel:
+    """``model`` with every free body's and joint's parameters from ``theta`` (merged bodies as a whole)."""
+    n = model.n_joints
+    mass, com, inertia = model.mass.copy(), model.com.copy(), model.inertia.copy()
+    for body in layout.bodies:
+        m, c, ic = inertial_from_parameters(theta[10 * body:10 * body + 10])
+        mass[body], com[body], inertia[body] = m, c, 0.5 * (ic + ic.T)
+    changes = {"mass": mass, "com": com, "inertia": inertia}
+    if layout.friction_columns.size:
+        changes["damping"] = theta[10 * n:11 * n].copy()
+        changes["friction"] = theta[11 * n:12 * n].copy()
+    return model.replace(**changes)
+
+
+def _key(name: str) -> str:
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else json.dumps(name)
+
+
+def params_toml(result: IdentificationResult, *, robot: str | None = None) -> str:
+    """The identified parameters as a ``--params`` file: ``[link.X] merged = true`` per identified body (the
+    whole body of link X, fixed links included, in X's frame), ``[joint.J]`` damping and friction."""
+    model = result.model
+    lines = ["# Parameters identified by `rnecli identify` (weighted least squares, physically consistent).",
+             f"# robot: {robot or model.source or model.name}; logs: {', '.join(result.logs) or '?'}; "
+             f"{result.samples} samples",
+             "# Use as it is: rnecli torques ROBOT LOG --params THIS_FILE", ""]
+    for body in result.bodies:
+        link = model.link_names[body]
+        lines.append(f"[link.{_key(link)}]")
+        lines.append("merged = true                # the whole body: this link and the links fixed to it")
+        lines.append(f"mass = {float(model.mass[body])!r}")
+        lines.append(f"com = [{', '.join(repr(float(x)) for x in model.com[body])}]")
+        lines.append(f"inertia = [{', '.join(repr(x) for x in _six(model.inertia[body]))}]")
+        lines.append("")
+    if result.friction_columns.size:
+        for i, name in enumerate(model.joint_names):
+            lines.append(f"[joint.{_key(name)}]")
+            lines.append(f"damping = {float(model.damping[i])!r}")
+            lines.append(f"friction = {float(model.friction[i])!r}")
+            lines.append("")
+    if result.offsets is not None:
+        for name, value in zip(model.independent_names, result.offsets):
+            lines.append(f"# offset of {name}: {float(value)!r} (not a model parameter: a sensor bias or an "
+                         "unmodelled constant load)")
+    return "\n".join(lines) + "\n"
+
+
+def prior_parameters(model: RobotModel) -> np.ndarray:
+    """(n, 10) the robot file's inertial parameters (R.1), for callers comparing."""
+    return body_parameters(model.mass, model.com, model.inertia)
+
+
+# ----- logs to result ------------------------------------------------------------------------------
+
+
+def identify_logs(model: RobotModel, logs: Sequence[str], torque_options, options: IdentifyOptions = IdentifyOptions(),
+                  *, validate: Sequence[str] = (), chunk_size: int = defaults.CHUNK_SAMPLES,
+                  progress: Callable[[int], None] | None = None, source: str | None = None) -> IdentificationResult:
+    """Identify ``model``'s parameters from the logs (CSV, MCAP) with measured effort, streaming.
+
+    ``torque_options``: a :class:`~rnecli.pipeline.TorqueOptions` (gravity, derivatives, degrees,
+    held joints; its friction switch is the model's). ``validate``: held-out logs for the report."""
+    from .io import read_trajectory_chunks
+    from .pipeline import torque_chunks
+
+    layout = parameter_layout(model, options, source)
+
+    def stream(paths):
+        for path in paths:
+            chunks = read_trajectory_chunks(path, joint_names=model.independent_names,
+                                            hold=tuple(torque_options.default_position), chunk_rows=chunk_size)
+            yield from torque_chunks(model, chunks, torque_options)
+
+    fit = accumulate(model, layout, stream(logs), torque_options, source=", ".join(map(str, logs)), progress=progress)
+    held = accumulate(model, layout, stream(validate), torque_options, progress=progress) if validate else None
+    result = identify(model, fit, layout, options, torque_options.gravity, validate=held, source=source,
+                      logs=[str(p) for p in logs], validate_logs=[str(p) for p in validate])
+    return result

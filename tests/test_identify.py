@@ -1,0 +1,121 @@
+"""rnecli identify: recovery of perturbed parameters from simulated noisy logs, payload alone,
+physical consistency, the --params round trip of merged bodies, and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from rnecli.cli import main
+from rnecli.dynamics import inverse_dynamics
+from rnecli.loaders import load_robot, read_description
+from rnecli.model import JointSpec, LinkSpec, build_model
+
+ROOT = Path(__file__).resolve().parents[1]
+ARM = ROOT / "sample_data" / "arm7.urdf"
+RATE = 200.0  # Hz
+EFFORT_NOISE = np.array([0.08, 0.08, 0.06, 0.06, 0.02, 0.02, 0.02])  # N·m, per joint
+POSITION_NOISE = 2e-6  # rad
+PAYLOAD = dict(mass=2.0, com=np.array([0.01, -0.02, 0.05]))
+
+
+def true_description(rng, payload=True, perturb=True):
+    """arm7 as it 'really' is: masses ±30 %, CoMs shifted by cm, inertias changed, friction, a payload."""
+    description = read_description(ARM)
+    links, joints = [], []
+    for link in description.links:
+        if perturb and link.mass > 0:
+            scale = rng.uniform(0.7, 1.3)
+            inertia = np.asarray(link.inertia if link.inertia is not None else np.zeros((3, 3)), float)
+            if link.inertia_rotation is not None:
+                inertia = link.inertia_rotation @ inertia @ link.inertia_rotation.T
+            w, V = np.linalg.eigh(inertia)
+            w = w * rng.uniform(0.8, 1.2, 3)
+            w = np.minimum(w, 0.95 * (w.sum() - w))  # keep the triangle inequality
+            link = dataclasses.replace(link, mass=link.mass * scale, com=np.asarray(link.com) + rng.uniform(-0.03, 0.03, 3),
+                                       inertia=scale * (V * w) @ V.T, inertia_rotation=None)
+        links.append(link)
+    for joint in description.joints:
+        if perturb and joint.kind != "fixed":
+            joint = dataclasses.replace(joint, damping=float(rng.uniform(0.05, 0.5)), friction=float(rng.uniform(0.1, 1.0)))
+        joints.append(joint)
+    if payload:
+        links.append(LinkSpec("payload", mass=PAYLOAD["mass"], com=PAYLOAD["com"], inertia=np.diag([4e-3, 5e-3, 3e-3])))
+        joints.append(JointSpec("payload_fixed", "fixed", "arm7_tcp", "payload"))
+    return dataclasses.replace(description, links=links, joints=joints)
+
+
+def fourier_motion(model, rng, duration, harmonics=5, base=0.1):
+    """q, q̇, q̈ (T, dof) of a random finite Fourier series per joint, inside the position limits."""
+    t = np.arange(int(duration * RATE)) / RATE
+    dof = model.dof
+    lower, upper = model.lower[model.independent], model.upper[model.independent]
+    center, half = 0.5 * (lower + upper), 0.45 * (upper - lower)
+    w = 2 * np.pi * base * np.arange(1, harmonics + 1)
+    a, b = rng.normal(size=(2, dof, harmonics)) / np.arange(1, harmonics + 1)
+    phase = np.outer(t, w)
+    s, c = np.sin(phase), np.cos(phase)
+    q = s @ a.T + c @ b.T
+    qd = (c * w) @ a.T - (s * w) @ b.T
+    qdd = -(s * w**2) @ a.T - (c * w**2) @ b.T
+    amplitude = np.abs(q).max(axis=0) / half
+    q, qd, qdd = q / amplitude + center, qd / amplitude, qdd / amplitude
+    return t, q, qd, qdd
+
+
+def write_log(path, model, t, q, effort):
+    names = model.independent_names
+    header = ["time", *[f"position/{n}" for n in names], *[f"effort/{n}" for n in names]]
+    np.savetxt(path, np.column_stack([t, q, effort]), delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+
+
+def simulate(path, true_model, rng, duration):
+    t, q, qd, qdd = fourier_motion(true_model, rng, duration)
+    tau = inverse_dynamics(true_model, q, qd, qdd).tau
+    write_log(path, true_model, t, q + rng.normal(size=q.shape) * POSITION_NOISE,
+              tau + rng.normal(size=tau.shape) * EFFORT_NOISE)
+    return t, q, qd, qdd
+
+
+def consistent(model, body):
+    m, inertia = model.mass[body], model.inertia[body]
+    w = np.linalg.eigvalsh(inertia)
+    return m > 0 and w.min() > 0 and all(w[i] + w[j] >= w[k] for i, j, k in ((0, 1, 2), (0, 2, 1), (1, 2, 0)))
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    rng = np.random.default_rng(2024)
+    true_model = build_model(true_description(rng))
+    folder = tmp_path_factory.mktemp("identify")
+    fit, held = folder / "fit.csv", folder / "held.csv"
+    simulate(fit, true_model, rng, 120.0)
+    simulate(held, true_model, rng, 30.0)
+    return true_model, fit, held, folder
+
+
+def run(*args):
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    return result
+
+
+def test_recovery_on_a_held_out_log(logs):
+    true_model, fit, held, folder = logs
+    out, report = folder / "identified.toml", folder / "report.json"
+    result = run("identify", ARM, fit, "-o", out, "--validate", held, "--report", report,
+                 "--derive", "savgol", "--window", "21")
+    assert result.exit_code == 0, result.output
+    data = json.loads(report.read_text())
+    after = np.array([j["validate_rms_after"] for j in data["joints"]])
+    before = np.array([j["validate_rms_before"] for j in data["joints"]])
+    print("held-out RMS / effort noise:", np.round(after / EFFORT_NOISE, 3), "before:", np.round(before, 3))
+    assert np.all(after <= 1.2 * EFFORT_NOISE)
+    assert np.all(before > 2 * EFFORT_NOISE)  # the file's model is far off: the test means something
+    identified = load_robot(ARM, out)
+    assert all(consistent(identified, b) for b in range(identified.n_joints))
+    assert data["base_parameters"] == data["structural_base_parameters"]
