@@ -332,6 +332,16 @@ def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float
 # ----- estimation --------------------------------------------------------------------------------
 
 
+def condition_number(G: np.ndarray) -> float:
+    """Condition number of the regressor whose normal matrix is ``G``, its columns scaled to unit norm
+    (so that it does not depend on units: kg against kg·m²): sqrt(λ_max / λ_min) of the scaled G."""
+    d = np.sqrt(np.diag(G))
+    if np.any(d == 0):
+        return math.inf
+    eig = np.linalg.eigvalsh(G / np.outer(d, d))
+    return float(np.sqrt(eig.max() / eig.min())) if eig.min() > 0 else math.inf
+
+
 def _weighted(acc: NormalEquations, weights: np.ndarray):
     return np.einsum("j,jab->ab", weights, acc.G), np.einsum("j,ja->a", weights, acc.b)
 
@@ -529,9 +539,7 @@ def _identify(model, fit, layout, options, gravity, *, validate, source, logs, v
         rel = np.where(beta != 0, std / np.abs(beta), np.inf)
     described = base.describe(free_names)
     poorly = [d for d, r in zip(described, rel) if not r <= options.poorly_excited]
-    # condition number of the base regressor (weighted, unscaled columns)
-    eig = np.linalg.eigvalsh(GBB)
-    condition = float(np.sqrt(eig.max() / eig.min())) if eig.min() > 0 else math.inf
+    condition = condition_number(GBB)
     # 3. physically consistent standard parameters
     theta_free = consistent_parameters(G, b, prior, layout, options.prior_weight)
     theta_all = layout.theta_prior.copy()

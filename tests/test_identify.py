@@ -37,12 +37,14 @@ def true_description(rng, payload=True, perturb=True):
             w, V = np.linalg.eigh(inertia)
             w = w * rng.uniform(0.8, 1.2, 3)
             w = np.minimum(w, 0.95 * (w.sum() - w))  # keep the triangle inequality
-            link = dataclasses.replace(link, mass=link.mass * scale, com=np.asarray(link.com) + rng.uniform(-0.03, 0.03, 3),
-                                       inertia=scale * (V * w) @ V.T, inertia_rotation=None)
+            com = np.asarray(link.com) + rng.uniform(-0.03, 0.03, 3)
+            link = dataclasses.replace(link, mass=link.mass * scale, com=com, inertia=scale * (V * w) @ V.T,
+                                       inertia_rotation=None)
         links.append(link)
     for joint in description.joints:
         if perturb and joint.kind != "fixed":
-            joint = dataclasses.replace(joint, damping=float(rng.uniform(0.05, 0.5)), friction=float(rng.uniform(0.1, 1.0)))
+            joint = dataclasses.replace(joint, damping=float(rng.uniform(0.05, 0.5)),
+                                        friction=float(rng.uniform(0.1, 1.0)))
         joints.append(joint)
     if payload:
         links.append(LinkSpec("payload", mass=PAYLOAD["mass"], com=PAYLOAD["com"], inertia=np.diag([4e-3, 5e-3, 3e-3])))
@@ -50,7 +52,7 @@ def true_description(rng, payload=True, perturb=True):
     return dataclasses.replace(description, links=links, joints=joints)
 
 
-def fourier_motion(model, rng, duration, harmonics=5, base=0.1):
+def fourier_motion(model, rng, duration, harmonics=8, base=0.1):
     """q, q̇, q̈ (T, dof) of a random finite Fourier series per joint, inside the position limits."""
     t = np.arange(int(duration * RATE)) / RATE
     dof = model.dof
@@ -107,8 +109,7 @@ def run(*args):
 def test_recovery_on_a_held_out_log(logs):
     true_model, fit, held, folder = logs
     out, report = folder / "identified.toml", folder / "report.json"
-    result = run("identify", ARM, fit, "-o", out, "--validate", held, "--report", report,
-                 "--derive", "savgol", "--window", "21")
+    result = run("identify", ARM, fit, "-o", out, "--validate", held, "--report", report, "--derive", "savgol")
     assert result.exit_code == 0, result.output
     data = json.loads(report.read_text())
     after = np.array([j["validate_rms_after"] for j in data["joints"]])
@@ -119,3 +120,109 @@ def test_recovery_on_a_held_out_log(logs):
     identified = load_robot(ARM, out)
     assert all(consistent(identified, b) for b in range(identified.n_joints))
     assert data["base_parameters"] == data["structural_base_parameters"]
+
+
+def test_identified_toml_round_trips_through_torques(logs, tmp_path):
+    """identify → torques --params: the merged bodies read back are the identified ones, and the torques
+    are those of the identified model."""
+    true_model, fit, held, folder = logs
+    out = folder / "identified.toml"
+    if not out.exists():
+        assert run("identify", ARM, fit, "-o", out, "--derive", "savgol").exit_code == 0
+    report = tmp_path / "r.json"
+    assert run("identify", ARM, fit, "-o", tmp_path / "again.toml", "--derive", "savgol", "--report", report,
+               "-q").exit_code == 0
+    data = json.loads(report.read_text())
+    model = load_robot(ARM, tmp_path / "again.toml")
+    for body in data["bodies"]:
+        b = model.link_names.index(body["link"])
+        np.testing.assert_allclose(model.mass[b], body["mass"], rtol=1e-15)
+        np.testing.assert_allclose(model.com[b], body["com"], rtol=1e-14, atol=1e-16)
+        i = model.inertia[b]
+        six = [i[0, 0], i[0, 1], i[0, 2], i[1, 1], i[1, 2], i[2, 2]]
+        np.testing.assert_allclose(six, body["inertia"], rtol=1e-13, atol=1e-16)
+    torques = tmp_path / "torques.csv"
+    result = run("torques", ARM, held, "-o", torques, "--params", tmp_path / "again.toml", "--derive", "savgol", "-q")
+    assert result.exit_code == 0, result.output
+    header = torques.read_text().splitlines()[0].split(",")
+    values = np.loadtxt(torques, delimiter=",", skiprows=1)
+    columns = [header.index(f"residual/{n}") for n in model.independent_names]
+    rms = np.sqrt((values[:, columns] ** 2).mean(axis=0))
+    np.testing.assert_allclose(rms, [j["validate_rms_after"] for j in json.loads(
+        (folder / "report.json").read_text())["joints"]], rtol=0.02)
+
+
+def test_merged_link_table_replaces_the_whole_body(tmp_path):
+    """[link.X] merged = true: X and the links fixed below it become exactly the given body."""
+    params = tmp_path / "p.toml"
+    params.write_text("[link.arm7_link7]\nmerged = true\nmass = 3.25\ncom = [0.01, -0.02, 0.125]\n"
+                      "inertia = [0.03, 0.001, -0.002, 0.031, 0.0005, 0.02]\n")
+    model = load_robot(ARM, params)
+    b = model.link_names.index("arm7_link7")
+    assert model.mass[b] == 3.25
+    np.testing.assert_allclose(model.com[b], [0.01, -0.02, 0.125], rtol=1e-15)
+    np.testing.assert_allclose(model.inertia[b], [[0.03, 0.001, -0.002], [0.001, 0.031, 0.0005],
+                                                  [-0.002, 0.0005, 0.02]], rtol=1e-13, atol=1e-17)
+    plain = load_robot(ARM)
+    assert plain.mass[b] != 3.25
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[link.arm7_link7]\nmerged = true\nmass = 3.0\n")
+    result = run("info", ARM, "--params", bad)
+    assert result.exit_code != 0 and "required with merged = true" in result.output
+
+
+def test_payload_alone_with_only(tmp_path):
+    rng = np.random.default_rng(5)
+    true_model = build_model(true_description(rng, payload=True, perturb=False))
+    log = tmp_path / "payload.csv"
+    simulate(log, true_model, rng, 60.0)
+    out, report = tmp_path / "payload.toml", tmp_path / "payload.json"
+    result = run("identify", ARM, log, "-o", out, "--only", "arm7_tcp", "--derive", "savgol", "--report", report)
+    assert result.exit_code == 0, result.output
+    data = json.loads(report.read_text())
+    assert [b["link"] for b in data["bodies"]] == ["arm7_link7"]
+    plain = load_robot(ARM)
+    b = plain.link_names.index("arm7_link7")
+    body = data["bodies"][0]
+    mass = body["mass"] - plain.mass[b]
+    h = body["mass"] * np.array(body["com"]) - plain.mass[b] * plain.com[b]
+    frame = plain.frame("arm7_tcp")
+    expected_com = frame.rotation @ PAYLOAD["com"] + frame.translation
+    print("payload mass", mass, "com error (mm)", 1e3 * np.linalg.norm(h / mass - expected_com))
+    assert abs(mass - PAYLOAD["mass"]) <= 0.02 * PAYLOAD["mass"]
+    assert np.linalg.norm(h / mass - expected_com) <= 5e-3
+
+
+def test_log_without_effort_is_refused(tmp_path):
+    log = tmp_path / "no_effort.csv"
+    model = load_robot(ARM)
+    t, q, _, _ = fourier_motion(model, np.random.default_rng(1), 5.0)
+    names = model.independent_names
+    np.savetxt(log, np.column_stack([t, q]), delimiter=",", comments="", fmt="%.17g",
+               header=",".join(["time", *[f"position/{n}" for n in names]]))
+    result = run("identify", ARM, log, "-o", tmp_path / "x.toml")
+    assert result.exit_code == 3
+    assert "no_effort.csv" in result.output and "measured effort" in result.output
+    assert not (tmp_path / "x.toml").exists()
+
+
+def test_only_a_missing_link_is_refused(logs, tmp_path):
+    _, fit, _, _ = logs
+    result = run("identify", ARM, fit, "-o", tmp_path / "x.toml", "--only", "no_such_tool")
+    assert result.exit_code == 3
+    assert "--only no_such_tool" in result.output and "no such link" in result.output
+    assert not (tmp_path / "x.toml").exists()
+
+
+def test_a_joint_that_never_moves_is_named(tmp_path):
+    rng = np.random.default_rng(9)
+    model = load_robot(ARM)
+    t, q, qd, qdd = fourier_motion(model, rng, 30.0)
+    q[:, 3], qd[:, 3], qdd[:, 3] = -1.2, 0.0, 0.0  # joint 4 held still
+    tau = inverse_dynamics(model, q, qd, qdd).tau
+    log = tmp_path / "still.csv"
+    write_log(log, model, t, q, tau + rng.normal(size=tau.shape) * EFFORT_NOISE)
+    result = run("identify", ARM, log, "-o", tmp_path / "x.toml")
+    assert result.exit_code == 3, result.output
+    assert "rank-deficient" in result.output and "'arm7_joint4' never move" in result.output
+    assert not (tmp_path / "x.toml").exists()
