@@ -81,11 +81,15 @@ class NormalEquations:
         self.q_min = np.full(dof, np.inf)
         self.q_max = np.full(dof, -np.inf)
 
-    def add(self, Y: np.ndarray, y: np.ndarray, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
-        for j in range(Y.shape[1]):
-            Yj = np.ascontiguousarray(Y[:, j])
-            self.G[j] += Yj.T @ Yj
-            self.b[j] += Yj.T @ y[:, j]
+    def add(self, Y: np.ndarray, y: np.ndarray, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray,
+            pattern: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
+        """``Y`` (T, dof, P) all columns; ``pattern[j]``: joint j's structurally non-zero columns, as
+        (indices into Y's columns, their positions among the free parameters): a joint sees only the
+        bodies of its subtree, so its products are much smaller than P × P."""
+        for j, (columns, positions) in enumerate(pattern):
+            Yj = Y[:, j, columns]
+            self.G[j][np.ix_(positions, positions)] += Yj.T @ Yj
+            self.b[j][positions] += Yj.T @ y[:, j]
         self.yy += (y * y).sum(axis=0)
         self.before += (residual_before * residual_before).sum(axis=0)
         self.samples += y.shape[0]
@@ -293,6 +297,13 @@ def accumulate(model: RobotModel, layout: Layout, chunks: Iterable, options, *, 
 
 def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress) -> None:
     dof = model.dof
+    nonzero = structural_pattern(model, layout, options.gravity)
+    position = np.full(layout.theta_prior.size, -1)
+    position[free] = np.arange(free.size)
+    pattern = []
+    for j in range(dof):
+        columns = np.flatnonzero(nonzero[j] & layout.free)
+        pattern.append((columns, position[columns]))
     for chunk in chunks:
         traj = chunk.trajectory
         if traj.effort is None or not np.all(np.isfinite(traj.effort)):
@@ -307,13 +318,13 @@ def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, s
             y = traj.effort[start:stop] - known_torque(model, qdd)
             if fixed.size:
                 y = y - Y[:, :, fixed] @ theta_fixed
-            acc.add(Y[:, :, free], y, traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd)
+            acc.add(Y, y, traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd, pattern)
         if progress is not None:
             progress(traj.n_samples)
 
 
-def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float, seed: int = 0) -> int:
-    """How many base parameters the model has at all: the rank on random, generic states."""
+def _generic_regressor(model: RobotModel, layout: Layout, gravity, seed: int = 0) -> np.ndarray:
+    """Y (T, dof, P) at random, generic states (positions within the limits)."""
     rng = np.random.default_rng(seed)
     free = layout.free_index
     dof = model.dof
@@ -325,7 +336,18 @@ def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float
     Y = regressor(model, q, qd, qdd, gravity=gravity, friction=layout.n_std > 10 * model.n_joints)
     if layout.theta_prior.size > layout.n_std:
         Y = np.concatenate([Y, np.broadcast_to(np.eye(dof), (T, dof, dof))], axis=2)
-    Yf = Y[:, :, free].reshape(-1, free.size)
+    return Y
+
+
+def structural_pattern(model: RobotModel, layout: Layout, gravity) -> np.ndarray:
+    """(dof, P) bool: the columns of each joint's row of Y that are not identically zero."""
+    return np.any(_generic_regressor(model, layout, gravity) != 0.0, axis=0)
+
+
+def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float, seed: int = 0) -> int:
+    """How many base parameters the model has at all: the rank on random, generic states."""
+    free = layout.free_index
+    Yf = _generic_regressor(model, layout, gravity, seed)[:, :, free].reshape(-1, free.size)
     return base_parameters(Yf.T @ Yf, tolerance).rank
 
 

@@ -124,6 +124,16 @@ def body_wrench_regressor(w: np.ndarray, wd: np.ndarray, acc: np.ndarray) -> np.
     return A
 
 
+def _cross_rows_b(a: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(T, k, 3) a × p for (T, k, 3) a and (T, 3) p."""
+    out = np.empty_like(a)
+    p0, p1, p2 = p[:, 0, None], p[:, 1, None], p[:, 2, None]
+    out[..., 0] = a[..., 1] * p2 - a[..., 2] * p1
+    out[..., 1] = a[..., 2] * p0 - a[..., 0] * p2
+    out[..., 2] = a[..., 0] * p1 - a[..., 1] * p0
+    return out
+
+
 def body_kinematics(model: RobotModel, q_full, qd_full, qdd_full, gravity=GRAVITY):
     """Every body's ω, ω̇ and origin acceleration (gravity as the base's upward acceleration), (T, n, 3)
     each in body coordinates, by the forward recursion (3.13), (3.14), (3.18) with each joint's motion
@@ -180,22 +190,36 @@ def regressor_full(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=GRAV
     P = 10 * n + (2 * n if friction else 0)
     Y = np.zeros((T, n, P))
     kinds = model.kinds
-    subspace = [kind.motion_subspace(model.axis[i])[:, 0] for i, kind in enumerate(kinds)]
-    for j in range(n):
-        A = body_wrench_regressor(w[:, j], wd[:, j], acc[:, j])  # body j's frame
-        f, m = A[:, 0:3], A[:, 3:6]
-        i = j
-        while True:
-            # (R.5): τ_i ∋ s_ωᵀ n + s_vᵀ f, the wrench of body j about body i's origin, body i coordinates
-            s = subspace[i]
-            Y[:, i, 10 * j:10 * j + 10] = np.einsum("k,tkp->tp", s[:3], m) + np.einsum("k,tkp->tp", s[3:], f)
-            parent = model.parent[i]
-            if parent < 0:
-                break
-            R, p = rotation[:, i], translation[:, i]
-            f = R @ f  # to the parent's coordinates, moment about the parent's origin
-            m = R @ m + np.einsum("tab,tbp->tap", _skew_rows(p), f)
-            i = parent
+    # (R.5) by duality: τ_i ∋ (power of body j's wrench along joint i's motion), which is the same in any
+    # frame. Rather than carrying each body's (6 × 10) wrench map up to every ancestor, carry each
+    # ancestor's motion subspace S_i (a 6-vector) down to body j: ω ← Rᵀω, v ← Rᵀ(v + ω × p).
+    motion: dict[int, tuple[list[int], np.ndarray]] = {}
+    for j in model.forward_order:
+        s = kinds[j].motion_subspace(model.axis[j])[:, 0]
+        parent = model.parent[j]
+        if parent < 0:
+            chain, M = [j], np.broadcast_to(s, (T, 1, 6))
+        else:
+            up, Mp = motion[parent]
+            R, p = rotation[:, j], translation[:, j]
+            k = len(up)
+            M = np.empty((T, k + 1, 6))
+            w_p, v_p = Mp[:, :, :3], Mp[:, :, 3:]
+            v_p = v_p + _cross_rows_b(w_p, p)
+            for a in range(3):  # Rᵀ x: component a is column a of R dotted with x
+                M[:, :k, a] = R[:, 0, a, None] * w_p[:, :, 0] + R[:, 1, a, None] * w_p[:, :, 1] + \
+                    R[:, 2, a, None] * w_p[:, :, 2]
+                M[:, :k, 3 + a] = R[:, 0, a, None] * v_p[:, :, 0] + R[:, 1, a, None] * v_p[:, :, 1] + \
+                    R[:, 2, a, None] * v_p[:, :, 2]
+            M[:, k] = s
+            chain = up + [j]
+        motion[j] = (chain, M)
+        A = body_wrench_regressor(w[:, j], wd[:, j], acc[:, j])  # rows f (0:3), n (3:6), body j's frame
+        block = np.zeros((T, len(chain), 10))
+        for c in range(6):  # τ = ωᵀ n + vᵀ f
+            row = A[:, 3 + c] if c < 3 else A[:, c - 3]
+            block += M[:, :, c, None] * row[:, None, :]
+        Y[:, chain, 10 * j:10 * j + 10] = block
     if friction:
         idx = np.arange(n)
         Y[:, idx, 10 * n + idx] = qd_full  # (R.6) viscous b q̇
