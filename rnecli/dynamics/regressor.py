@@ -124,6 +124,9 @@ def body_wrench_regressor(w: np.ndarray, wd: np.ndarray, acc: np.ndarray) -> np.
     return A
 
 
+_MOMENT_FIRST = np.array([3, 4, 5, 0, 1, 2])
+
+
 def _cross_rows_b(a: np.ndarray, p: np.ndarray) -> np.ndarray:
     """(T, k, 3) a × p for (T, k, 3) a and (T, 3) p."""
     out = np.empty_like(a)
@@ -205,21 +208,16 @@ def regressor_full(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=GRAV
             k = len(up)
             M = np.empty((T, k + 1, 6))
             w_p, v_p = Mp[:, :, :3], Mp[:, :, 3:]
-            v_p = v_p + _cross_rows_b(w_p, p)
-            for a in range(3):  # Rᵀ x: component a is column a of R dotted with x
-                M[:, :k, a] = R[:, 0, a, None] * w_p[:, :, 0] + R[:, 1, a, None] * w_p[:, :, 1] + \
-                    R[:, 2, a, None] * w_p[:, :, 2]
-                M[:, :k, 3 + a] = R[:, 0, a, None] * v_p[:, :, 0] + R[:, 1, a, None] * v_p[:, :, 1] + \
-                    R[:, 2, a, None] * v_p[:, :, 2]
+            # rows are vectors: (Rᵀ x)ᵀ = xᵀ R, one batched product per body (small ones in numpy's
+            # matmul are far faster than broadcasting over axes of length 3)
+            M[:, :k, :3] = w_p @ R
+            M[:, :k, 3:] = (v_p + _cross_rows_b(w_p, p)) @ R
             M[:, k] = s
             chain = up + [j]
         motion[j] = (chain, M)
         A = body_wrench_regressor(w[:, j], wd[:, j], acc[:, j])  # rows f (0:3), n (3:6), body j's frame
-        block = np.zeros((T, len(chain), 10))
-        for c in range(6):  # τ = ωᵀ n + vᵀ f
-            row = A[:, 3 + c] if c < 3 else A[:, c - 3]
-            block += M[:, :, c, None] * row[:, None, :]
-        Y[:, chain, 10 * j:10 * j + 10] = block
+        # τ = ωᵀ n + vᵀ f: the wrench map's rows taken moment first, to match (ω, v)
+        Y[:, chain, 10 * j:10 * j + 10] = M @ A[:, _MOMENT_FIRST]
     if friction:
         idx = np.arange(n)
         Y[:, idx, 10 * n + idx] = qd_full  # (R.6) viscous b q̇
