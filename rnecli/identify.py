@@ -45,6 +45,8 @@ from .model import RobotModel
 REGRESSOR_BLOCK = 4096
 #: Levenberg–Marquardt evaluations per start of the consistent projection (it plateaus well before)
 MAX_EVALUATIONS = 600
+#: q̈ noise, relative to q̈'s RMS, above which the result is called doubtful
+ACCELERATION_NOISE_WARNING = 0.05
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,9 @@ class NormalEquations:
         self.qd_abs_max = np.zeros(dof)
         self.q_min = np.full(dof, np.inf)
         self.q_max = np.full(dof, -np.inf)
+        self.qdd_squares = np.zeros(dof)  # Σ q̈²
+        self.qdd_steps = np.zeros(dof)  # Σ (Δq̈)² between consecutive samples: white noise's 2σ², a smooth q̈'s ~0
+        self.steps = 0
 
     def add(self, Y: np.ndarray, y: np.ndarray, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray,
             pattern: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
@@ -96,6 +101,20 @@ class NormalEquations:
         self.qd_abs_max = np.maximum(self.qd_abs_max, np.abs(qd).max(axis=0))
         self.q_min = np.minimum(self.q_min, q.min(axis=0))
         self.q_max = np.maximum(self.q_max, q.max(axis=0))
+
+    def add_acceleration(self, qdd: np.ndarray) -> None:
+        self.qdd_squares += (qdd * qdd).sum(axis=0)
+        step = np.diff(qdd, axis=0)
+        self.qdd_steps += (step * step).sum(axis=0)
+        self.steps += step.shape[0]
+
+    def acceleration_noise(self) -> np.ndarray:
+        """(dof,) the noise of q̈ relative to its RMS, estimated from sample-to-sample changes."""
+        if self.steps == 0:
+            return np.zeros_like(self.qdd_steps)
+        noise = np.sqrt(self.qdd_steps / (2.0 * self.steps))
+        rms = np.sqrt(self.qdd_squares / max(self.samples, 1))
+        return np.where(rms > 0, noise / np.where(rms > 0, rms, 1.0), 0.0)
 
     def rss(self, theta: np.ndarray) -> np.ndarray:
         """(dof,) Σ (y − Y θ)² per joint, from the normal equations."""
@@ -309,6 +328,7 @@ def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, s
         if traj.effort is None or not np.all(np.isfinite(traj.effort)):
             raise InputError(traj.source or source, "header", "identification needs measured effort: expected "
                              "'effort/<joint>' columns (MCAP: JointState effort) for every joint")
+        acc.add_acceleration(traj.acceleration)
         for start in range(0, traj.n_samples, REGRESSOR_BLOCK):
             stop = min(start + REGRESSOR_BLOCK, traj.n_samples)
             q, qd, qdd = (a[start:stop] for a in (traj.position, traj.velocity, traj.acceleration))
@@ -544,6 +564,12 @@ def _identify(model, fit, layout, options, gravity, *, validate, source, logs, v
     if np.any(noise <= floor):
         warnings.append("some joints fit exactly (no noise): weights taken equal for them")
     weights = 1.0 / np.maximum(noise, floor) ** 2
+    doubtful = fit.acceleration_noise()
+    noisy = [f"'{name}' {100 * r:.0f} %" for name, r in zip(names, doubtful) if r > ACCELERATION_NOISE_WARNING]
+    if noisy:
+        warnings.append("q̈ is noisy (estimated noise relative to its RMS: " + ", ".join(noisy) + "): the inertial "
+                        "parameters may be biased; log accelerations, or derive with --derive savgol and a wider "
+                        "--window")
     # 2. weighted by each joint's noise (iterated once more with the weighted fit's residual)
     for _ in range(2):
         G, b = _weighted(fit, weights)

@@ -226,3 +226,16 @@ def test_a_joint_that_never_moves_is_named(tmp_path):
     assert result.exit_code == 3, result.output
     assert "rank-deficient" in result.output and "'arm7_joint4' never move" in result.output
     assert not (tmp_path / "x.toml").exists()
+
+
+def test_noisy_accelerations_are_warned_about(logs, tmp_path):
+    """Central differences of noisy positions: q̈'s noise swamps it, and the report says so."""
+    _, fit, _, _ = logs
+    result = run("identify", ARM, fit, "-o", tmp_path / "x.toml", "--derive", "central")
+    assert "q̈ is noisy" in result.output
+
+
+def test_clean_accelerations_give_no_warning(logs, tmp_path):
+    _, fit, _, _ = logs
+    result = run("identify", ARM, fit, "-o", tmp_path / "x.toml", "--derive", "savgol")
+    assert result.exit_code == 0 and "q̈ is noisy" not in result.output
