@@ -48,6 +48,13 @@ IDENTIFY_PRIOR_WEIGHT = 1e-6  # pull towards the robot file's parameters, relati
 IDENTIFY_RANK_TOLERANCE = 1e-10  # eigenvalue of the column-scaled normal matrix below which a direction is lost
 IDENTIFY_POORLY_EXCITED = 0.1  # relative standard deviation above which a base parameter is poorly excited
 
+# ----- excite -----
+EXCITE_HARMONICS = 5
+EXCITE_PERIOD = 10.0  # s
+EXCITE_RATE = 100.0  # Hz
+EXCITE_STARTS = 8  # random starts of the condition-number optimisation
+EXCITE_ITERATIONS = 30  # L-BFGS-B iterations
+
 # ----- batch -----
 BATCH_OUTPUT_FORMATS = ("csv", "mcap")
 BATCH_OUTPUT_FORMAT = "csv"

@@ -1,7 +1,8 @@
 """The ``rnecli`` command line: the group, its error handling, and one module per command
-(:mod:`.info`, :mod:`.torques`, :mod:`.batch`, :mod:`.retime`, :mod:`.identify`); every option is declared once, in
-:mod:`.options`. Each command parses its options into typed objects, calls the library and prints;
-heavy libraries are imported inside the command that needs them, so ``rnecli --help`` stays fast."""
+(:mod:`.info`, :mod:`.torques`, :mod:`.batch`, :mod:`.retime`, :mod:`.identify`, :mod:`.excite`);
+every option is declared once, in :mod:`.options`. Each command parses its options into typed
+objects, calls the library and prints; heavy libraries are imported inside the command that needs
+them, so ``rnecli --help`` stays fast."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from .. import __version__
 from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INFEASIBLE, EXIT_INTERNAL, EXIT_INTERRUPTED,
                       EXIT_LIMIT_EXCEEDED, EXIT_SOME_FAILED, EXIT_USAGE, InfeasibleError, InputError)
 from .batch import batch as batch_command
+from .excite import excite_command
 from .identify import identify_command
 from .info import info as info_command
 from .retime import retime_command
@@ -79,5 +81,6 @@ def main():
     """
 
 
-for command in (info_command, torques_command, batch_command, retime_command, identify_command):
+for command in (info_command, torques_command, batch_command, retime_command, identify_command,
+                excite_command):
     main.add_command(command)

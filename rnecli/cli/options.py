@@ -346,13 +346,21 @@ class RetimeLimits(OptionGroup):
         return RetimeOptions(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RetimeOptions)})
 
 
+def velocity_scale_option() -> Decorator:
+    return click.option("--velocity-scale", type=_POSITIVE, default=defaults.VELOCITY_SCALE, show_default=True,
+                        help="Scale the joint velocity limits (URDF/DH 'velocity') by this factor.")
+
+
+def acceleration_limit_option() -> Decorator:
+    return click.option("--acceleration-limit", type=_POSITIVE, default=None, metavar="VALUE",
+                        help="Joint acceleration limit (rad/s², m/s² for prismatic joints) for every joint whose "
+                             "--params file sets none. URDF has no acceleration limits: one of the two is needed.")
+
+
 def retime_limit_options() -> Decorator:
     return options(
-        click.option("--velocity-scale", type=_POSITIVE, default=defaults.VELOCITY_SCALE, show_default=True,
-                     help="Scale the joint velocity limits (URDF/DH 'velocity') by this factor."),
-        click.option("--acceleration-limit", type=_POSITIVE, default=None, metavar="VALUE",
-                     help="Joint acceleration limit (rad/s², m/s² for prismatic joints) for every joint whose "
-                          "--params file sets none. URDF has no acceleration limits: one of the two is needed."),
+        velocity_scale_option(),
+        acceleration_limit_option(),
         click.option("--effort-scale", type=_POSITIVE, default=defaults.EFFORT_SCALE, show_default=True,
                      help="Scale the joint torque/force limits (URDF/DH 'effort') by this factor."),
         click.option("--torque-limits/--no-torque-limits", "torque_limits", default=defaults.TORQUE_LIMITS,
@@ -575,4 +583,54 @@ def identify_options() -> Decorator:
                           "parameter."),
         report_option("Write the identification report as JSON (schema rnecli.identify/1; '-' = standard "
                       "output)."),
+    )
+
+
+# ----- excite --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Excite(OptionGroup):
+    """The excitation trajectory's series, sampling, pose and limits (:class:`rnecli.excite.ExciteOptions`)."""
+
+    harmonics: int = defaults.EXCITE_HARMONICS
+    period: float = defaults.EXCITE_PERIOD
+    duration: float | None = None
+    rate: float = defaults.EXCITE_RATE
+    poses: tuple[str, ...] = ()
+    velocity_scale: float = defaults.VELOCITY_SCALE
+    acceleration_limit: float | None = None
+    changed: tuple[str, ...] = ()
+
+    def settings(self):
+        from ..excite import ExciteOptions
+
+        pose = {}
+        for item in self.poses:
+            name, sep, value = item.partition("=")
+            try:
+                if not sep or not name:
+                    raise ValueError
+                pose[name] = float(value)
+            except ValueError:
+                raise click.BadParameter(f"expected JOINT=VALUE, got {item!r}", param_hint="--pose") from None
+        return ExciteOptions(harmonics=self.harmonics, period=self.period, duration=self.duration, rate=self.rate,
+                             pose=pose, velocity_scale=self.velocity_scale, acceleration_limit=self.acceleration_limit)
+
+
+def excite_options() -> Decorator:
+    return options(
+        click.option("--harmonics", type=click.IntRange(min=2), default=defaults.EXCITE_HARMONICS, show_default=True,
+                     help="Harmonics of the Fourier series per joint (frequencies l/period, l = 1…N)."),
+        click.option("--period", type=_POSITIVE, default=defaults.EXCITE_PERIOD, show_default=True,
+                     help="Period of the series, s (its base frequency is 1/period)."),
+        click.option("--duration", type=_POSITIVE, default=None,
+                     help="Length of the trajectory, s, rounded up to whole periods [default: one period]."),
+        click.option("--rate", type=_POSITIVE, default=defaults.EXCITE_RATE, show_default=True,
+                     help="Samples per second of the output."),
+        click.option("--pose", "poses", multiple=True, metavar="JOINT=VALUE",
+                     help="Where the trajectory starts and ends at rest (rad or m) [default: the middle of each "
+                          "joint's range]. Repeatable."),
+        velocity_scale_option(),
+        acceleration_limit_option(),
     )
