@@ -156,7 +156,8 @@ def torque_model_options(*, path: bool = False, identify: bool = False) -> Decor
                                "about the link origin). Repeatable.")
     friction = click.option(
         "--friction/--no-friction", default=defaults.FRICTION, show_default=True,
-        help="Include Coulomb friction in the torque constraint (and viscous damping in the report)." if path else
+        help=IDENTIFY_FRICTION_HELP if identify else
+        "Include Coulomb friction in the torque constraint (and viscous damping in the report)." if path else
              "Add viscous (b·q̇) and Coulomb (friction·sign q̇) joint friction.")
     degrees = click.option(
         "--degrees", is_flag=True,
@@ -175,7 +176,7 @@ def torque_model_options(*, path: bool = False, identify: bool = False) -> Decor
     if identify:
         return options(gravity, params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
                                               "the prior, and the values of what is not identified."),
-                       _identify_friction(), _identify_derive(), _savgol_window(), _savgol_order(), degrees,
+                       friction, _identify_derive(), _savgol_window(), _savgol_order(), degrees,
                        default_position)
     wrenches = click.option("--wrenches", is_flag=True,
                             help="Also write each joint's reaction force and moment (child link frame).")
@@ -199,10 +200,8 @@ def _identify_derive() -> Decorator:
                           "makes the result doubtful.")
 
 
-def _identify_friction() -> Decorator:
-    return click.option("--friction/--no-friction", default=defaults.FRICTION, show_default=True,
-                        help="The model has viscous and Coulomb joint friction (identified, unless --only). "
-                             "--no-friction: none, neither identified nor in the model.")
+IDENTIFY_FRICTION_HELP = ("The model has viscous and Coulomb joint friction (identified, unless --only). "
+                          "--no-friction: none, neither identified nor in the model.")
 
 
 def _savgol_window() -> Decorator:
