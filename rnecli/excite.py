@@ -89,7 +89,7 @@ def _limits(model: RobotModel, options: ExciteOptions, pose: np.ndarray):
     idx = model.independent
     lower, upper = model.lower[idx], model.upper[idx]
     velocity = model.velocity_limit[idx] * options.velocity_scale
-    acceleration = model.acceleration_limit[idx].copy()
+    acceleration = np.asarray(model.acceleration_limit, float)[idx].copy()
     if options.acceleration_limit is not None:
         acceleration = np.where(np.isfinite(acceleration), acceleration, options.acceleration_limit)
     names = model.independent_names
@@ -181,7 +181,7 @@ def check_limits(model: RobotModel, excitation: Excitation, options: ExciteOptio
     """Every limit at every sample: the violations (empty when none)."""
     idx = model.independent
     out = []
-    acceleration = model.acceleration_limit[idx].copy()
+    acceleration = np.asarray(model.acceleration_limit, float)[idx].copy()
     if options.acceleration_limit is not None:
         acceleration = np.where(np.isfinite(acceleration), acceleration, options.acceleration_limit)
     for j, name in enumerate(model.independent_names):
