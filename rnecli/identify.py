@@ -278,6 +278,8 @@ class IdentificationResult:
             "bodies": [{"link": self.model.link_names[b], "mass": float(self.model.mass[b]),
                         "com": self.model.com[b].tolist(), "inertia": _six(self.model.inertia[b])}
                        for b in self.bodies],
+            "offsets": None if self.offsets is None else dict(zip(self.model.independent_names,
+                                                                  map(float, self.offsets))),
             "warnings": self.warnings,
         }
 

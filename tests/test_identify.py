@@ -239,3 +239,20 @@ def test_clean_accelerations_give_no_warning(logs, tmp_path):
     _, fit, _, _ = logs
     result = run("identify", ARM, fit, "-o", tmp_path / "x.toml", "--derive", "savgol")
     assert result.exit_code == 0 and "q̈ is noisy" not in result.output
+
+
+def test_offsets_are_identified(tmp_path):
+    rng = np.random.default_rng(12)
+    model = load_robot(ARM)
+    t, q, qd, qdd = fourier_motion(model, rng, 40.0)
+    offsets = np.array([0.3, -0.2, 0.1, 0.0, 0.05, -0.05, 0.02])
+    tau = inverse_dynamics(model, q, qd, qdd).tau + offsets
+    log = tmp_path / "offsets.csv"
+    write_log(log, model, t, q, tau + rng.normal(size=tau.shape) * EFFORT_NOISE)
+    report = tmp_path / "r.json"
+    result = run("identify", ARM, log, "-o", tmp_path / "x.toml", "--offsets", "--derive", "savgol", "--report",
+                 report, "-q")
+    assert result.exit_code == 0, result.output
+    found = np.array(list(json.loads(report.read_text())["offsets"].values()))
+    np.testing.assert_allclose(found, offsets, atol=0.02)
+    assert "# offset of arm7_joint1" in (tmp_path / "x.toml").read_text()
