@@ -256,3 +256,37 @@ def test_offsets_are_identified(tmp_path):
     found = np.array(list(json.loads(report.read_text())["offsets"].values()))
     np.testing.assert_allclose(found, offsets, atol=0.02)
     assert "# offset of arm7_joint1" in (tmp_path / "x.toml").read_text()
+
+
+def test_random_trees_with_mimic_and_prismatic_joints_are_identified():
+    """The library on trees the sample robots do not cover: mimic joints (their friction reaching the
+    master), prismatic joints, fixed links merged; the fit reaches the noise and every body is consistent."""
+    from oracle import random_description
+
+    from rnecli.identify import IdentifyOptions, accumulate, identify, parameter_layout
+    from rnecli.pipeline import TorqueOptions, torque_chunks
+    from rnecli.trajectory import Trajectory
+
+    rng = np.random.default_rng(21)
+    description = random_description(rng, n_moving=5, n_fixed=2, mimic=True)
+    for joint in description.joints:
+        if joint.kind != "fixed":
+            joint.lower, joint.upper = -1.0, 1.0
+    model = build_model(description)
+    T = 6000
+    t = np.arange(T) * 0.01
+    w = 2 * np.pi * 0.05 * np.arange(1, 7)
+    a, b = rng.normal(size=(2, model.dof, w.size)) * 0.15
+    s, c = np.sin(np.outer(t, w)), np.cos(np.outer(t, w))
+    q, qd, qdd = s @ a.T + c @ b.T, (c * w) @ a.T - (s * w) @ b.T, -(s * w**2) @ a.T - (c * w**2) @ b.T
+    tau = inverse_dynamics(model, q, qd, qdd).tau
+    noise = 0.01
+    log = Trajectory(t, model.independent_names, q, qd, qdd, effort=tau + rng.normal(size=tau.shape) * noise)
+    options, settings = TorqueOptions(), IdentifyOptions()
+    layout = parameter_layout(model, settings, "random")
+    fit = accumulate(model, layout, torque_chunks(model, [log], options), options)
+    result = identify(model, fit, layout, settings, options.gravity)
+    after = np.array([j.rms_after for j in result.joints])
+    assert np.all(after <= 1.1 * noise)
+    assert all(consistent(result.model, body) for body in result.bodies)
+    assert len(result.base) == result.structural_rank < int(result.free.sum())
