@@ -290,3 +290,17 @@ def test_random_trees_with_mimic_and_prismatic_joints_are_identified():
     assert np.all(after <= 1.1 * noise)
     assert all(consistent(result.model, body) for body in result.bodies)
     assert len(result.base) == result.structural_rank < int(result.free.sum())
+
+
+def test_fix_holds_a_body_and_no_inertia_fits_friction_only(logs, tmp_path):
+    _, fit, _, _ = logs
+    report = tmp_path / "fix.json"
+    result = run("identify", ARM, fit, "-o", tmp_path / "fix.toml", "--fix", "arm7_link1", "--derive", "savgol",
+                 "--report", report, "-q")
+    assert result.exit_code == 0, result.output
+    links = [b["link"] for b in json.loads(report.read_text())["bodies"]]
+    assert "arm7_link1" not in links and len(links) == 6
+    result = run("identify", ARM, fit, "-o", tmp_path / "friction.toml", "--no-inertia", "--derive", "savgol", "-q")
+    assert result.exit_code == 0, result.output
+    text = (tmp_path / "friction.toml").read_text()
+    assert "[link." not in text and text.count("damping = ") == 7
