@@ -37,7 +37,7 @@ import numpy as np
 
 from . import defaults
 from .dynamics import parameter_names, regressor
-from .dynamics.regressor import body_parameters, inertial_from_parameters, known_torque, model_parameters
+from .dynamics.regressor import inertial_from_parameters, known_torque, model_parameters
 from .errors import InputError
 from .model import RobotModel
 
@@ -682,11 +682,6 @@ def params_toml(result: IdentificationResult, *, robot: str | None = None) -> st
             lines.append(f"# offset of {name}: {float(value)!r} (not a model parameter: a sensor bias or an "
                          "unmodelled constant load)")
     return "\n".join(lines) + "\n"
-
-
-def prior_parameters(model: RobotModel) -> np.ndarray:
-    """(n, 10) the robot file's inertial parameters (R.1), for callers comparing."""
-    return body_parameters(model.mass, model.com, model.inertia)
 
 
 # ----- logs to result ------------------------------------------------------------------------------
