@@ -126,12 +126,9 @@ def test_identified_toml_round_trips_through_torques(logs, tmp_path):
     """identify → torques --params: the merged bodies read back are the identified ones, and the torques
     are those of the identified model."""
     true_model, fit, held, folder = logs
-    out = folder / "identified.toml"
-    if not out.exists():
-        assert run("identify", ARM, fit, "-o", out, "--derive", "savgol").exit_code == 0
     report = tmp_path / "r.json"
     assert run("identify", ARM, fit, "-o", tmp_path / "again.toml", "--derive", "savgol", "--report", report,
-               "-q").exit_code == 0
+               "--validate", held, "-q").exit_code == 0
     data = json.loads(report.read_text())
     model = load_robot(ARM, tmp_path / "again.toml")
     for body in data["bodies"]:
@@ -148,8 +145,8 @@ def test_identified_toml_round_trips_through_torques(logs, tmp_path):
     values = np.loadtxt(torques, delimiter=",", skiprows=1)
     columns = [header.index(f"residual/{n}") for n in model.independent_names]
     rms = np.sqrt((values[:, columns] ** 2).mean(axis=0))
-    np.testing.assert_allclose(rms, [j["validate_rms_after"] for j in json.loads(
-        (folder / "report.json").read_text())["joints"]], rtol=0.02)
+    # torques' residual on the held-out log is the report's "after" figure (same model, same derivatives)
+    np.testing.assert_allclose(rms, [j["validate_rms_after"] for j in data["joints"]], rtol=1e-6)
 
 
 def test_merged_link_table_replaces_the_whole_body(tmp_path):
