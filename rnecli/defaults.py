@@ -48,6 +48,18 @@ RETIME_MAX_SAMPLES = 2_000_000  # output samples of one retiming (held in memory
 RETIME_BYTES_PER_SAMPLE = 1200  # memory a retimed sample needs while it is checked (measured: 250k samples, +278 MB)
 RETIME_TOLERANCE = 0.005  # how far over a limit a sample may stay when grid refinement stalls (0.5 %)
 
+# ----- identify -----
+IDENTIFY_PRIOR_WEIGHT = 1e-6  # pull towards the robot file's parameters, relative to the data's weight
+IDENTIFY_RANK_TOLERANCE = 1e-10  # eigenvalue of the column-scaled normal matrix below which a direction is lost
+IDENTIFY_POORLY_EXCITED = 0.1  # relative standard deviation above which a base parameter is poorly excited
+
+# ----- excite -----
+EXCITE_HARMONICS = 5
+EXCITE_PERIOD = 10.0  # s
+EXCITE_RATE = 100.0  # Hz
+EXCITE_STARTS = 8  # random starts of the condition-number optimisation
+EXCITE_ITERATIONS = 30  # L-BFGS-B iterations
+
 # ----- batch -----
 BATCH_OUTPUT_FORMATS = ("csv", "mcap", "parquet", "feather")
 BATCH_OUTPUT_FORMAT = "csv"

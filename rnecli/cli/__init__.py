@@ -1,7 +1,8 @@
 """The ``rnecli`` command line: the group, its error handling, and one module per command
-(:mod:`.info`, :mod:`.torques`, :mod:`.batch`, :mod:`.retime`); every option is declared once, in
-:mod:`.options`. Each command parses its options into typed objects, calls the library and prints;
-heavy libraries are imported inside the command that needs them, so ``rnecli --help`` stays fast."""
+(:mod:`.info`, :mod:`.torques`, :mod:`.batch`, :mod:`.retime`, :mod:`.identify`, :mod:`.excite`);
+every option is declared once, in :mod:`.options`. Each command parses its options into typed
+objects, calls the library and prints; heavy libraries are imported inside the command that needs
+them, so ``rnecli --help`` stays fast."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_CLUSTER, EXIT_HANGU
                       resource_reason)
 from .common import detach_stdout, exit_process, handle_signals, os_error_line
 from .batch import batch as batch_command
+from .excite import excite_command
+from .identify import identify_command
 from .info import info as info_command
 from .retime import retime_command
 from .torques import torques as torques_command
@@ -123,5 +126,6 @@ def main():
     """
 
 
-for command in (info_command, torques_command, batch_command, retime_command):
+for command in (info_command, torques_command, batch_command, retime_command, identify_command,
+                excite_command):
     main.add_command(command)

@@ -159,6 +159,11 @@ def quiet_option(help: str) -> Decorator:
     return click.option("-q", "--quiet", is_flag=True, help=help)
 
 
+def report_option(help: str) -> Decorator:
+    return click.option("--report", "report_path", type=FilePath(dir_okay=False, allow_dash=True),
+                        metavar="FILE.json", help=help)
+
+
 def params_option(help: str = "Parameter overrides and payloads (TOML).") -> Decorator:
     return click.option("--params", type=FilePath(dir_okay=False), help=help)
 
@@ -219,9 +224,10 @@ class TorqueModel(OptionGroup):
                              coulomb_velocity=self.coulomb_velocity)
 
 
-def torque_model_options(*, path: bool = False) -> Decorator:
+def torque_model_options(*, path: bool = False, identify: bool = False) -> Decorator:
     """--gravity … --default-position. ``path``: for ``retime``, whose input is a path of positions
-    (no derivatives to estimate, no reaction wrenches to write), with its own wording."""
+    (no derivatives to estimate, no reaction wrenches to write), with its own wording. ``identify``:
+    for ``identify`` (no loads, no reaction wrenches; --friction and --derive worded for it)."""
     gravity = click.option("--gravity", nargs=3, type=FINITE, default=defaults.GRAVITY, show_default=True,
                            metavar="GX GY GZ", help="Gravity in the base frame, m/s².")
     wrench = click.option("--wrench", "wrench_values", multiple=True, nargs=7,
@@ -230,7 +236,8 @@ def torque_model_options(*, path: bool = False) -> Decorator:
                                "about the link origin). Repeatable.")
     friction = click.option(
         "--friction/--no-friction", default=defaults.FRICTION, show_default=True,
-        help="Include Coulomb friction in the torque constraint (and viscous damping in the report)." if path else
+        help=IDENTIFY_FRICTION_HELP if identify else
+        "Include Coulomb friction in the torque constraint (and viscous damping in the report)." if path else
              "Add viscous (b·q̇) and Coulomb (friction·sign q̇) joint friction.")
     degrees = click.option(
         "--degrees", is_flag=True,
@@ -260,16 +267,17 @@ def torque_model_options(*, path: bool = False) -> Decorator:
         params = params_option("Parameter overrides and payloads (TOML); 'acceleration' per joint sets "
                                "acceleration limits.")
         return options(gravity, wrench, wrench_on, params, payload, payload_at, friction, degrees, default_position)
+    if identify:
+        return options(gravity, params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
+                                              "the prior, and the values of what is not identified."),
+                       friction, _identify_derive(), _savgol_window(), _savgol_order(), degrees,
+                       default_position)
     wrenches = click.option("--wrenches", is_flag=True,
                             help="Also write each joint's reaction force and moment (child link frame).")
-    derive = click.option("--derive", type=click.Choice(defaults.DERIVE_METHODS), default=defaults.DERIVE,
-                          show_default=True,
-                          help="How to estimate missing velocities/accelerations from positions: second-order finite "
-                               "differences, cubic spline, or Savitzky–Golay smoothing (for noisy logs).")
-    window = click.option("--window", type=int, default=defaults.SAVGOL_WINDOW, show_default=True,
-                          help="Savitzky–Golay window (odd number of samples).")
-    savgol_order = click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
-                                help="Savitzky–Golay polynomial degree.")
+    derive = _derive_option("How to estimate missing velocities/accelerations from positions: second-order finite "
+                            "differences, cubic spline, or Savitzky–Golay smoothing (for noisy logs).")
+    window = _savgol_window()
+    savgol_order = _savgol_order()
     coulomb_velocity = click.option(
         "--coulomb-velocity", type=click.FloatRange(min=0.0), default=defaults.COULOMB_VELOCITY, show_default=True,
         metavar="V",
@@ -278,6 +286,32 @@ def torque_model_options(*, path: bool = False) -> Decorator:
              "the friction jump by 2·friction. E.g. --coulomb-velocity 0.01.")
     return options(gravity, wrench, wrench_on, params_option(), payload, payload_at, friction, wrenches, derive, window,
                    savgol_order, degrees, default_position, coulomb_velocity)
+
+
+def _derive_option(help: str) -> Decorator:
+    return click.option("--derive", type=click.Choice(defaults.DERIVE_METHODS), default=defaults.DERIVE,
+                        show_default=True, help=help)
+
+
+def _identify_derive() -> Decorator:
+    return _derive_option("How to estimate velocities/accelerations a log lacks. From logged positions alone use "
+                          "savgol (with a --window wide enough to smooth the noise; central differences amplify "
+                          "position noise in q̈ by 1/dt² and bias the fit); a warning says when the q̈ noise "
+                          "makes the result doubtful.")
+
+
+IDENTIFY_FRICTION_HELP = ("The model has viscous and Coulomb joint friction (identified, unless --only). "
+                          "--no-friction: none, neither identified nor in the model.")
+
+
+def _savgol_window() -> Decorator:
+    return click.option("--window", type=int, default=defaults.SAVGOL_WINDOW, show_default=True,
+                        help="Savitzky–Golay window (odd number of samples).")
+
+
+def _savgol_order() -> Decorator:
+    return click.option("--savgol-order", type=int, default=defaults.SAVGOL_ORDER, show_default=True,
+                        help="Savitzky–Golay polynomial degree.")
 
 
 def parse_default_positions(values) -> dict[str, float]:
@@ -420,13 +454,21 @@ class RetimeLimits(OptionGroup):
         return RetimeOptions(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RetimeOptions)})
 
 
+def velocity_scale_option() -> Decorator:
+    return click.option("--velocity-scale", type=_POSITIVE, default=defaults.VELOCITY_SCALE, show_default=True,
+                        help="Scale the joint velocity limits (URDF/DH 'velocity') by this factor.")
+
+
+def acceleration_limit_option() -> Decorator:
+    return click.option("--acceleration-limit", type=_POSITIVE, default=None, metavar="VALUE",
+                        help="Joint acceleration limit (rad/s², m/s² for prismatic joints) for every joint whose "
+                             "--params file sets none. URDF has no acceleration limits: one of the two is needed.")
+
+
 def retime_limit_options() -> Decorator:
     return options(
-        click.option("--velocity-scale", type=_POSITIVE, default=defaults.VELOCITY_SCALE, show_default=True,
-                     help="Scale the joint velocity limits (URDF/DH 'velocity') by this factor."),
-        click.option("--acceleration-limit", type=_POSITIVE, default=None, metavar="VALUE",
-                     help="Joint acceleration limit (rad/s², m/s² for prismatic joints) for every joint whose "
-                          "--params file sets none. URDF has no acceleration limits: one of the two is needed."),
+        velocity_scale_option(),
+        acceleration_limit_option(),
         click.option("--effort-scale", type=_POSITIVE, default=defaults.EFFORT_SCALE, show_default=True,
                      help="Scale the joint torque/force limits (URDF/DH 'effort') by this factor."),
         click.option("--torque-limits/--no-torque-limits", "torque_limits", default=defaults.TORQUE_LIMITS,
@@ -564,10 +606,8 @@ def analysis_options(*, batch: bool = False, retime: bool = False) -> Decorator:
              "friction/ and external/ (wrenches) per joint; they sum to effort/.")
     if batch:
         return options(effort_margin, velocity_margin, components, fail_on_limit)
-    report = click.option("--report", "report_path", type=FilePath(dir_okay=False, allow_dash=True),
-                          metavar="FILE.json",
-                          help="Also write the run's report as JSON (schema rnecli.report/1, see the README); "
-                               "'-' = stdout.")
+    report = report_option("Also write the run's report as JSON (schema rnecli.report/1, see the README); "
+                           "'-' = stdout.")
     table_format = click.option("--table-format", "report_format", type=click.Choice(defaults.TABLE_FORMATS),
                                 default=defaults.TABLE_FORMAT, show_default=True,
                                 help="Layout of the summary table printed on standard error (json: the --report "
@@ -1021,3 +1061,95 @@ def floating_base_options() -> Decorator:
                           "this, or outside a topic's time range, is dropped (and counted in a warning)."),
     )
 
+# ----- identify ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Identify(OptionGroup):
+    """What ``identify`` identifies and reports (see :class:`rnecli.identify.IdentifyOptions`)."""
+
+    fix: tuple[str, ...] = ()
+    only: tuple[str, ...] = ()
+    inertia: bool = True
+    offsets: bool = False
+    validate: tuple[str, ...] = ()
+    report_path: str | None = None
+    changed: tuple[str, ...] = ()
+
+    def settings(self, friction: bool):
+        """The library's :class:`~rnecli.identify.IdentifyOptions`; ``friction``: the model has friction."""
+        from ..identify import IdentifyOptions
+
+        return IdentifyOptions(friction=friction, inertia=self.inertia, model_friction=friction, fix=tuple(self.fix),
+                               only=tuple(self.only), offsets=self.offsets)
+
+
+def identify_options() -> Decorator:
+    return options(
+        click.option("--validate", multiple=True, type=click.Path(dir_okay=False), metavar="LOG",
+                     help="A held-out log (not fitted): the report gives the residual RMS on it before and after. "
+                          "Repeatable."),
+        click.option("--fix", multiple=True, metavar="LINK",
+                     help="Hold the body of LINK (its moving link and the links fixed to it) at the robot file's "
+                          "values. Repeatable."),
+        click.option("--only", multiple=True, metavar="LINK",
+                     help="Identify the body of LINK alone (e.g. a payload on the tool: --only tool0); every "
+                          "other parameter, friction included, is held at the robot file's values. Repeatable."),
+        click.option("--inertia/--no-inertia", default=True, show_default=True,
+                     help="Identify the bodies' inertial parameters; --no-inertia identifies friction only."),
+        click.option("--offsets", is_flag=True,
+                     help="Also fit a constant effort offset per joint (sensor bias); reported, not a model "
+                          "parameter."),
+        report_option("Write the identification report as JSON (schema rnecli.identify/1; '-' = standard "
+                      "output)."),
+    )
+
+
+# ----- excite --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Excite(OptionGroup):
+    """The excitation trajectory's series, sampling, pose and limits (:class:`rnecli.excite.ExciteOptions`)."""
+
+    harmonics: int = defaults.EXCITE_HARMONICS
+    period: float = defaults.EXCITE_PERIOD
+    duration: float | None = None
+    rate: float = defaults.EXCITE_RATE
+    poses: tuple[str, ...] = ()
+    velocity_scale: float = defaults.VELOCITY_SCALE
+    acceleration_limit: float | None = None
+    changed: tuple[str, ...] = ()
+
+    def settings(self):
+        from ..excite import ExciteOptions
+
+        pose = {}
+        for item in self.poses:
+            name, sep, value = item.partition("=")
+            try:
+                if not sep or not name:
+                    raise ValueError
+                pose[name] = float(value)
+            except ValueError:
+                raise click.BadParameter(f"expected JOINT=VALUE, got {item!r}", param_hint="--pose") from None
+        return ExciteOptions(harmonics=self.harmonics, period=self.period, duration=self.duration, rate=self.rate,
+                             pose=pose, velocity_scale=self.velocity_scale, acceleration_limit=self.acceleration_limit)
+
+
+def excite_options() -> Decorator:
+    return options(
+        click.option("--harmonics", type=click.IntRange(min=2), default=defaults.EXCITE_HARMONICS, show_default=True,
+                     help="Harmonics of the Fourier series per joint (frequencies l/period, l = 1…N)."),
+        click.option("--period", type=_POSITIVE, default=defaults.EXCITE_PERIOD, show_default=True,
+                     help="Period of the series, s (its base frequency is 1/period)."),
+        click.option("--duration", type=_POSITIVE, default=None,
+                     help="Length of the trajectory, s, rounded up to whole periods [default: one period]."),
+        click.option("--rate", type=_POSITIVE, default=defaults.EXCITE_RATE, show_default=True,
+                     help="Samples per second of the output."),
+        click.option("--pose", "poses", multiple=True, metavar="JOINT=VALUE",
+                     help="Where the trajectory starts and ends at rest (rad or m) [default: the middle of each "
+                          "joint's range]. Repeatable."),
+        velocity_scale_option(),
+        acceleration_limit_option(),
+    )
