@@ -25,11 +25,17 @@ from . import __version__
 
 
 def file_sha256(path) -> str:
-    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks into one buffer (the same memory for a
+    file of any size: it runs beside a streaming run, whose memory must not grow with the file)."""
     digest = hashlib.sha256()
+    buffer = bytearray(1 << 20)
+    view = memoryview(buffer)
     with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
+        while True:
+            n = handle.readinto(buffer)
+            if not n:
+                break
+            digest.update(view[:n])
     return digest.hexdigest()
 
 
