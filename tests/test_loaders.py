@@ -243,7 +243,7 @@ def test_missing_and_unknown_robot_files(tmp_path):
         load_robot(write(tmp_path, "r.sdf", "<sdf/>"))
     # Issue 14 made .xacro a robot file (expanded, see tests/test_xacro.py): an unusable one is refused
     # naming the .xacro, not a temporary expansion.
-    with pytest.raises(InputError, match=r"r\.urdf\.xacro \(expanded by xacro\): not a valid URDF"):
+    with pytest.raises(InputError, match=r"r\.urdf\.xacro \(expanded by xacro\): <robot>: missing attribute 'name'"):
         load_robot(write(tmp_path, "r.urdf.xacro", "<robot/>"))
 
 

@@ -97,7 +97,7 @@ def test_the_plot_may_not_overwrite_an_input(tmp_path):
 
 
 def test_runs_without_plot_never_import_matplotlib(tmp_path):
-    code = ("import sys; from rnecli.cli import main; "
+    code = ("import sys; from rnecli.cli import main as group; main = group.main; "
             f"main(['torques', {str(DATA / 'planar_2link.urdf')!r}, {str(DATA / 'planar_2link_trajectory.csv')!r}, "
             f"'-o', {str(tmp_path / 't.csv')!r}, '-q'], standalone_mode=False); "
             "print('matplotlib' in sys.modules)")

@@ -49,7 +49,7 @@ def test_retimed_csv_has_no_negative_zero(retimed):
     out, _ = retimed
     cells = [c for row in csv.reader(out.open()) for c in row]
     assert not [c for c in cells if c.startswith("-") and float(c) == 0.0]
-    assert "0" in cells  # the rest at the ends is written as 0
+    assert "0.0" in cells  # the rest at the ends is written as 0.0 (a float from any prefix)
 
 
 def test_summary_gives_peak_torques_with_times_and_the_binding_limits(retimed):

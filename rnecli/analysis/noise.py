@@ -171,7 +171,17 @@ class DerivativeNoise:
         dof = self.model.dof
         q = np.repeat(np.array(self.configurations), dof, axis=0)
         unit = np.tile(np.eye(dof), (len(self.configurations), 1))
-        tau = inverse_dynamics(self.model, q, np.zeros_like(q), unit, gravity=(0.0, 0.0, 0.0), friction=False).tau
+        base = None
+        if self.model.floating:
+            # The joints' block of M: the base held still (identity pose, no motion) while q̈ = e_j.
+            from ..dynamics import BaseMotion
+
+            T = q.shape[0]
+            still = np.zeros((T, 3))
+            base = BaseMotion(orientation=np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), angular_velocity=still,
+                              linear_acceleration=still, angular_acceleration=still)
+        tau = inverse_dynamics(self.model, q, np.zeros_like(q), unit, gravity=(0.0, 0.0, 0.0), friction=False,
+                               base=base).tau
         return tau.reshape(len(self.configurations), dof, dof).transpose(0, 2, 1)  # [k, i, j] = M_ij
 
     def torque_noise(self, sigma_qdd: np.ndarray) -> np.ndarray:

@@ -193,7 +193,14 @@ def read_urdf(path) -> RobotDescription:
         _check_link(source, element)
     for element in root.findall("joint"):
         _check_joint(source, element)
-    import yourdfpy
+    import contextlib
+    import io
+
+    # yourdfpy imports trimesh, whose optional native helpers (rtree) print their own load failures
+    # on stderr (e.g. under an address-space limit): not rnecli's message, and never its one line.
+    # A failure that matters raises, and is reported as such.
+    with contextlib.redirect_stderr(io.StringIO()):
+        import yourdfpy
 
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
     try:
