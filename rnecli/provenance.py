@@ -25,10 +25,10 @@ from . import __version__
 
 
 def file_sha256(path) -> str:
-    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks into one buffer (the same memory for a
+    """SHA-256 (hex) of a file's bytes, read in 64 KiB blocks into one buffer (the same memory for a
     file of any size: it runs beside a streaming run, whose memory must not grow with the file)."""
     digest = hashlib.sha256()
-    buffer = bytearray(1 << 20)
+    buffer = bytearray(1 << 16)
     view = memoryview(buffer)
     with open(path, "rb") as handle:
         while True:

@@ -55,6 +55,13 @@ class RnecliGroup(click.Group):
         which native thread pools (pyarrow's) that are still alive could abort the process
         ("terminate called without an active exception", status 134) after the right error line."""
         handle_signals()  # the process's own: not in a test runner's process (CliRunner calls main())
+        import os
+
+        # Before numpy is imported: one OpenBLAS thread. rnecli's hot paths are element-wise numpy (no
+        # BLAS) or its own worker processes (-j), and each OpenBLAS thread reserves its buffers at
+        # import, which under an address-space limit (`ulimit -v`) made OpenBLAS itself print and exit 1
+        # instead of rnecli reporting status 7. A value the user set is kept.
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         try:
             status = self.main(*args, **kwargs)
         except SystemExit as exit:

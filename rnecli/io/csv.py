@@ -505,6 +505,10 @@ class CsvResultWriter:
         import collections
         from concurrent.futures import ThreadPoolExecutor
 
+        # float_column's pyarrow.compute is imported here, in the main thread, before any formatting
+        # thread: its first import in a thread late in a run, under a memory limit (`ulimit -v`),
+        # aborted the process (std::bad_alloc) instead of raising MemoryError (status 7).
+        import pyarrow.compute  # noqa: F401
         import pyarrow.csv as pacsv
 
         header = header_line(self.columns)  # a bad name fails before the output is opened
