@@ -87,7 +87,10 @@ def simulate(path, true_model, rng, duration):
 def consistent(model, body):
     m, inertia = model.mass[body], model.inertia[body]
     w = np.linalg.eigvalsh(inertia)
-    return m > 0 and w.min() > 0 and all(w[i] + w[j] >= w[k] for i, j, k in ((0, 1, 2), (0, 2, 1), (1, 2, 0)))
+    # The triangle inequality holds with equality for a flat body (a fit may reach that boundary of the
+    # consistent set); eigenvalues carry rounding of ~1e-16 of their sum, so equality is judged to 1e-12.
+    slack = 1e-12 * float(w.sum())
+    return m > 0 and w.min() > 0 and all(w[i] + w[j] >= w[k] - slack for i, j, k in ((0, 1, 2), (0, 2, 1), (1, 2, 0)))
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 from click.testing import CliRunner
 
@@ -31,7 +32,10 @@ def read_store(path, blueprint: bool):
         entry = out.setdefault(chunk.entity_path, {})
         for name in batch.schema.names:
             if not name.startswith("rerun.controls"):
-                entry.setdefault(name, []).extend(batch.column(name).to_pylist())
+                column = batch.column(name)
+                if pa.types.is_timestamp(column.type) or pa.types.is_duration(column.type):
+                    column = column.cast(pa.int64())  # ns as integers: to_pylist would need pandas for them
+                entry.setdefault(name, []).extend(column.to_pylist())
     return out
 
 
