@@ -64,7 +64,8 @@ def build_input(path: Path, messages: int, rate: float = 1000.0) -> None:
 def run_ours(source: Path, output: Path) -> tuple[float, float]:
     """(seconds, peak RSS MiB) of one `rnecli torques` process."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    code = ("import resource, sys; from rnecli.cli import main\n"
+    # click's main (not the console script's orderly os._exit), so that the RSS line below is printed.
+    code = ("import resource, sys; from rnecli.cli import main as group\nmain = group.main\n"
             "try:\n    main()\nexcept SystemExit as e:\n    code = e.code\nelse:\n    code = 0\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(code)")
     started = time.perf_counter()
