@@ -18,13 +18,13 @@ import numpy as np
 
 from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
-from ..trajectory import BASE_FIELDS, Trajectory, check_finite, check_time
+from ..trajectory import BASE_FIELDS, Trajectory, check_finite
 from .atomic import AtomicOutput
+from .table import QUANTITIES, check_increasing, joint_series, rechunked
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
 
-QUANTITIES = ("position", "velocity", "acceleration", "effort")
 
 
 def parse_header(columns, source, *, require_time=True):
@@ -321,55 +321,38 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             for batch in table.to_batches():
                 yield batch.num_rows, lambda name, first_row, batch=batch: _batch_column(batch, name, source, first_row)
 
-    first_row = 2 + dialect.skip_lines  # the first data row's line number (the header is line 1)
-    time_origin = None  # integer_ns: the first stamp
-    last_time = None
-    carry = None  # rows read but not yet yielded: chunks are exactly ``chunk_rows`` long (the last may be shorter)
-    for rows, column in parsed():
-        if rows == 0:
-            continue
-        if time_column:
-            time = column(time_column, first_row)
-            if integer_ns:
-                stamps = time.astype(np.int64)
-                time_origin = int(stamps[0]) if time_origin is None else time_origin
-                time = (stamps - time_origin) / 1e9
-            elif dialect.time_scale != 1.0:
-                time = time * dialect.time_scale  # --time-unit ms|us|ns: seconds from here on
+    def blocks_series():
+        """Each parsed block's series (time, the joints' quantities, base and loads), checked."""
+        first_row = 2 + dialect.skip_lines  # the first data row's line number (the header is line 1)
+        time_origin = None  # integer_ns: the first stamp
+        last_time = None
+        for rows, column in parsed():
+            if rows == 0:
+                continue
+            if time_column:
+                time = column(time_column, first_row)
+                if integer_ns:
+                    stamps = time.astype(np.int64)
+                    time_origin = int(stamps[0]) if time_origin is None else time_origin
+                    time = (stamps - time_origin) / 1e9
+                elif dialect.time_scale != 1.0:
+                    time = time * dialect.time_scale  # --time-unit ms|us|ns: seconds from here on
+                else:
+                    time = time.copy()  # a writable array of its own
+                last_time = check_increasing(time, last_time, source, first_row, time_column)
             else:
-                time = time.copy()  # a writable array of its own
-            check_time(time, source, first_row=first_row, column=time_column)
-            if last_time is not None and not time[0] > last_time:
-                raise InputError(source, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
-                                 f"time, got {float(time[0])!r} after {float(last_time)!r}")
-            last_time = time[-1]
-        else:
-            time = np.arange(first_row - 2, first_row - 2 + rows, dtype=float)
-        series = {"time": time}
-        if integer_ns:
-            series["time_ns"] = stamps
-        for quantity in QUANTITIES:
-            if quantity == "position" or present[quantity]:
-                values = np.empty((rows, len(joints)))  # (T, 0) when the file has none of the joints wanted
-                for k, joint in enumerate(joints):
-                    values[:, k] = column(layout[quantity][joint], first_row)
-                check_finite(values, [layout[quantity][j] for j in joints], source, None, first_row=first_row)
-                series[quantity] = values
-        if base or loads:
-            series.update(_base_and_load_series(column, rows, base, loads, source, first_row))
-        first_row += rows
-        if carry is not None:
-            series = {key: np.concatenate([carry[key], value]) for key, value in series.items()}
-            carry = None
-        available = series["time"].shape[0]
-        start = 0
-        while available - start >= chunk_rows:
-            yield _trajectory_chunk(series, start, start + chunk_rows, joints, source, file_joints, dialect)
-            start += chunk_rows
-        if start < available:
-            carry = {key: value[start:] for key, value in series.items()}
-    if carry is not None:
-        yield _trajectory_chunk(carry, 0, carry["time"].shape[0], joints, source, file_joints, dialect)
+                time = np.arange(first_row - 2, first_row - 2 + rows, dtype=float)
+            series = {"time": time}
+            if integer_ns:
+                series["time_ns"] = stamps
+            series.update(joint_series(column, rows, joints, layout, present, source, first_row))
+            if base or loads:
+                series.update(_base_and_load_series(column, rows, base, loads, source, first_row))
+            first_row += rows
+            yield series
+
+    for series in rechunked(blocks_series(), chunk_rows):
+        yield _trajectory_chunk(series, 0, series["time"].shape[0], joints, source, file_joints, dialect)
 
 
 #: Files at least this large are parsed with polars when it is installed (several times faster than

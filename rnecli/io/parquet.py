@@ -27,9 +27,10 @@ import numpy as np
 
 from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
-from ..trajectory import Trajectory, check_finite, check_time
+from ..trajectory import Trajectory
 from .atomic import AtomicOutput
-from .csv import QUANTITIES, parse_header, result_columns
+from .csv import parse_header, result_columns
+from .table import QUANTITIES, check_increasing, joint_series, rechunked
 
 PARQUET_SUFFIXES = (".parquet",)
 ARROW_SUFFIXES = (".feather", ".arrow")
@@ -124,41 +125,25 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
         kind = source.schema.field(column).type
         if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
             raise InputError(name, f"column '{column}'", f"expected numbers (float or integer), found type {kind}")
-    first_row, last_time = 1, None
-    carry: dict | None = None
-    for batch in source.batches(used, chunk_rows):
-        rows = batch.num_rows
-        if rows == 0:
-            continue
-        if time_column:
-            time = _float_column(batch, time_column, name, first_row)
-            check_time(time, name, first_row=first_row, column=time_column)
-            if last_time is not None and not time[0] > last_time:
-                raise InputError(name, f"row {first_row}, column '{time_column}'", "expected strictly increasing "
-                                 f"time, got {float(time[0])!r} after {float(last_time)!r}")
-            last_time = time[-1]
-        else:
-            time = np.arange(first_row - 1, first_row - 1 + rows, dtype=float)
-        series = {"time": time}
-        for quantity in QUANTITIES:
-            if quantity == "position" or present[quantity]:
-                values = np.empty((rows, len(joints)))
-                for k, joint in enumerate(joints):
-                    values[:, k] = _float_column(batch, layout[quantity][joint], name, first_row)
-                check_finite(values, [layout[quantity][j] for j in joints], name, None, first_row=first_row)
-                series[quantity] = values
-        first_row += rows
-        if carry is not None:
-            series = {key: np.concatenate([carry[key], value]) for key, value in series.items()}
-            carry = None
-        available, start = len(series["time"]), 0
-        while available - start >= chunk_rows:
-            yield _chunk(series, start, start + chunk_rows, joints, name, file_joints)
-            start += chunk_rows
-        if start < available:
-            carry = {key: value[start:] for key, value in series.items()}
-    if carry is not None:
-        yield _chunk(carry, 0, len(carry["time"]), joints, name, file_joints)
+    def blocks_series():
+        first_row, last_time = 1, None  # rows numbered from 1, the first data row
+        for batch in source.batches(used, chunk_rows):
+            rows = batch.num_rows
+            if rows == 0:
+                continue
+
+            def column(key, first, batch=batch):
+                return _float_column(batch, key, name, first)
+            if time_column:
+                time = column(time_column, first_row)
+                last_time = check_increasing(time, last_time, name, first_row, time_column)
+            else:
+                time = np.arange(first_row - 1, first_row - 1 + rows, dtype=float)
+            yield {"time": time, **joint_series(column, rows, joints, layout, present, name, first_row)}
+            first_row += rows
+
+    for series in rechunked(blocks_series(), chunk_rows):
+        yield _chunk(series, 0, len(series["time"]), joints, name, file_joints)
 
 
 def _chunk(series, start, stop, joints, source, file_joints) -> Trajectory:
