@@ -234,13 +234,7 @@ def regressor(model: RobotModel, q, qd, qdd, *, gravity=GRAVITY, friction: bool 
     qd_full = expand_mimic(model, qd, derivative=True)
     qdd_full = expand_mimic(model, qdd, derivative=True)
     Y = regressor_full(model, q_full, qd_full, qdd_full, gravity=gravity, friction=friction)
-    independent = model.independent
-    if independent.size == model.n_joints:
-        return Y
-    out = Y.copy()
-    for m in np.flatnonzero(model.mimic_master >= 0):
-        out[:, model.mimic_master[m]] += model.mimic_multiplier[m] * Y[:, m]
-    return out[:, independent]
+    return reduce_mimic(model, Y)  # (T, n, P): the rows reduced as torques are, parameter by parameter
 
 
 def known_torque(model: RobotModel, qdd) -> np.ndarray:

@@ -211,26 +211,23 @@ class _BatchDecoder:
                                  f"expected a finite position, got {values[tuple(bad)]}")
             out.position[target] = values
             out.has_position[target] = True
-            if velocity is not None:
-                values = velocity[:, keep]
+            def finite(values, quantity, hint, rows=rows, names=names, keep=keep):  # this group's
                 if not np.all(np.isfinite(values)):
                     bad = np.argwhere(~np.isfinite(values))[0]
                     raise InputError(self.source.path, f"message at log time {batch.log_time[rows[bad[0]]]} ns, joint "
-                                     f"'{names[np.flatnonzero(keep)[bad[1]]]}'", f"expected a finite velocity, got "
-                                     f"{values[tuple(bad)]} (leave the velocity array empty to have it derived)")
-                out.velocity[target] = values
+                                     f"'{names[np.flatnonzero(keep)[bad[1]]]}'", f"expected a finite {quantity}, got "
+                                     f"{values[tuple(bad)]} ({hint})")
+                return values
+            if velocity is not None:
+                out.velocity[target] = finite(velocity[:, keep], "velocity",
+                                              "leave the velocity array empty to have it derived")
                 out.has_velocity[target] = True
             if effort is not None:
                 out.effort[target] = effort[:, keep]
                 out.has_effort[target] = True
             if acceleration is not None:
-                values = acceleration[:, keep]
-                if not np.all(np.isfinite(values)):
-                    bad = np.argwhere(~np.isfinite(values))[0]
-                    raise InputError(self.source.path, f"message at log time {batch.log_time[rows[bad[0]]]} ns, joint "
-                                     f"'{names[np.flatnonzero(keep)[bad[1]]]}'", f"expected a finite acceleration, got "
-                                     f"{values[tuple(bad)]} (leave it out to have it derived)")
-                out.acceleration[target] = values
+                out.acceleration[target] = finite(acceleration[:, keep], "acceleration",
+                                                  "leave it out to have it derived")
                 out.has_acceleration[target] = True
         zero = stamp == 0
         if self.time_source == "log":
