@@ -7,10 +7,12 @@
 2. CSV → CSV end to end: ``rnecli torques --floating-base`` on a generated log with the base pose
    and two foot force/torque columns sets (``wrench/<foot>/…``), in its own process; its wall time
    and peak resident memory (the chunked stream keeps it bounded: the figure does not grow with the
-   file's length, so 1e7 samples need the same).
+   file's length, so 1e7 samples need the same). The default ``--chunk-size`` is scaled to the
+   run's width (:mod:`rnecli.chunking`); ``--chunk-size N`` here passes an explicit one instead.
 
     python bench/floating_base.py --samples 1000000            # both parts
     python bench/floating_base.py --samples 100000 --no-csv    # the core only, quick
+    python bench/floating_base.py --samples 1e7 --no-core      # the 1 GiB bound, CSV → CSV only
 """
 
 from __future__ import annotations
@@ -111,10 +113,12 @@ def write_log(path: Path, samples: int, names, block: int = 200_000) -> None:
             pacsv.write_csv(table, handle, pacsv.WriteOptions(include_header=start == 0))
 
 
-def end_to_end(samples: int) -> None:
+def end_to_end(samples: int, chunk_size: int | None = None) -> None:
+    from rnecli.chunking import chunk_rows
     from rnecli.loaders import load_robot
 
     model = load_robot(ROBOT)
+    rows = chunk_size or chunk_rows(model.with_floating_base())
     with tempfile.TemporaryDirectory() as scratch:
         log = Path(scratch) / "walk.csv"
         started = time.perf_counter()
@@ -123,14 +127,15 @@ def end_to_end(samples: int) -> None:
               f"{time.perf_counter() - started:.1f} s):")
         out = Path(scratch) / "torques.csv"
         command = [str(Path(sys.executable).parent / "rnecli"), "torques", str(ROBOT), str(log), "-o", str(out),
-                   "--floating-base", "-q"]
+                   "--floating-base", "-q"] + (["--chunk-size", str(chunk_size)] if chunk_size else [])
         started = time.perf_counter()
         child = subprocess.Popen(command)
         _, status, usage = os.wait4(child.pid, 0)
         wall = time.perf_counter() - started
         if status:
             raise SystemExit(f"{' '.join(command)} failed ({status})")
-        print(f"  rnecli torques --floating-base: {wall:.1f} s, {samples / wall:.4g} samples/s, "
+        print(f"  rnecli torques --floating-base ({rows} samples per chunk"
+              f"{'' if chunk_size else ', the default'}): {wall:.1f} s, {samples / wall:.4g} samples/s, "
               f"peak RSS {usage.ru_maxrss / 1024:.0f} MiB ({out.stat().st_size / 1e6:.0f} MB written)")
 
 
@@ -140,10 +145,13 @@ def main(argv=None) -> None:
     parser.add_argument("--slice", type=float, default=1e5, help="samples per call (both methods)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-csv", action="store_true", help="skip the end-to-end CSV run")
+    parser.add_argument("--no-core", action="store_true", help="skip the dynamics core's comparison")
+    parser.add_argument("--chunk-size", type=int, default=None, help="CSV run: --chunk-size (default: rnecli's)")
     args = parser.parse_args(argv)
-    core(int(args.samples), int(args.slice), args.repeats)
+    if not args.no_core:
+        core(int(args.samples), int(args.slice), args.repeats)
     if not args.no_csv:
-        end_to_end(int(args.samples))
+        end_to_end(int(args.samples), args.chunk_size)
 
 
 if __name__ == "__main__":

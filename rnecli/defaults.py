@@ -16,7 +16,11 @@ FRICTION = True  # viscous and Coulomb joint friction on
 COULOMB_VELOCITY = 0.0  # rad/s (m/s); 0: Coulomb friction·sign(q̇), > 0: friction·tanh(q̇/V)
 
 # ----- streaming and performance -----
-CHUNK_SAMPLES = 65536  # samples read, computed and written at a time
+CHUNK_SAMPLES = 65536  # samples read, computed and written at a time (at most: see CHUNK_BYTES)
+CHUNK_BYTES = 320 * 2**20  # a chunk's working memory: wide runs get fewer samples (rnecli.chunking)
+CHUNK_ROW_BYTES = 1024  # memory per sample of a chunk, beyond its bodies (time, buffers; measured)
+CHUNK_BODY_BYTES = 512  # memory per sample and moving body or base DOF (kinematics, columns; measured)
+CHUNK_MIN_SAMPLES = 1024  # the automatic chunk length never goes below this
 THREADS = 1  # processes for the dynamics
 
 # ----- MCAP input and output -----

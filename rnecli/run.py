@@ -17,6 +17,7 @@ from typing import Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
+from .chunking import chunk_rows as automatic_chunk_rows
 from .defaults import TF_MAX_RATE
 from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
@@ -151,9 +152,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         start_workers(options.threads)
     model = model or load_robot(robot_path, params)
     if chunks is None:
+        read_options = dict(read_options or {})
+        if read_options.get("chunk_rows") is None:  # the default: scaled to the run's width (memory)
+            read_options["chunk_rows"] = default_chunk_rows(model, options, read_options)
         # Only the model's joints are read: other columns of the file are ignored unparsed.
         chunks = read_trajectory_chunks(trajectory_path, joint_names=model.independent_names,
-                                        hold=tuple(options.default_position), **(read_options or {}))
+                                        hold=tuple(options.default_position), **read_options)
     if window is not None and window.selects:
         chunks = window.apply(chunks, source=trajectory_path)
     chunks = iter(chunks)
@@ -404,3 +408,12 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
             writer.write(mapping)
         write_metadata_sidecar(output_path, info)
     return RetimeRun(output=str(output_path), result=result, info=info, model=model, options=options)
+
+
+def default_chunk_rows(model: RobotModel, options: TorqueOptions, read_options: dict | None = None) -> int:
+    """Samples per chunk when none is asked (:func:`rnecli.chunking.chunk_rows`): fewer for wide runs
+    (many bodies, a floating base, joint reaction wrenches, load topics) so that a chunk's memory stays
+    within :data:`rnecli.defaults.CHUNK_BYTES`."""
+    read_options = read_options or {}
+    loads = len(read_options.get("wrench_topics") or ()) + len(read_options.get("exerted_topics") or ())
+    return automatic_chunk_rows(model, wrenches=options.wrenches, loads=loads)

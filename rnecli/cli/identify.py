@@ -57,6 +57,7 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
 
     import time
 
+    from ..chunking import chunk_rows as automatic_chunk_rows
     from ..identify import identify_logs, params_toml
     from ..loaders import load_robot
     from ..provenance import base_name
@@ -82,7 +83,7 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
         click.echo(f"\rrnecli: identify: {done[0]} samples read", err=True, nl=False)
 
     result = identify_logs(model, logs, options, settings.settings(model_options.friction),
-                           validate=settings.validate, chunk_size=performance.chunk_size,
+                           validate=settings.validate, chunk_size=performance.chunk_size or automatic_chunk_rows(model),
                            progress=progress if show else None, source=robot)
     if show:
         click.echo("", err=True)

@@ -632,7 +632,7 @@ class Performance(OptionGroup):
 
     progress: bool | None = None  # None: only when standard error is a terminal
     threads: int = defaults.THREADS
-    chunk_size: int = defaults.CHUNK_SAMPLES
+    chunk_size: int | None = None  # None: scaled to the run's width (rnecli.chunking)
     threads_alias: int | None = None  # --threads, the hidden old name of -j/--jobs
     changed: tuple[str, ...] = ()
 
@@ -658,10 +658,12 @@ def performance_options() -> Decorator:
         jobs_option(),
         click.option("--threads", "threads_alias", type=click.IntRange(min=1), default=None, hidden=True,
                      help="The old name of -j/--jobs."),
-        click.option("--chunk-size", type=click.IntRange(min=1), default=defaults.CHUNK_SAMPLES, show_default=True,
+        click.option("--chunk-size", type=click.IntRange(min=1), default=None,
                      metavar="SAMPLES",
                      help="Samples read, computed and written at a time: memory stays bounded whatever the "
-                          "file's length (results do not depend on it)."),
+                          "file's length (results do not depend on it) [default: "
+                          f"{defaults.CHUNK_SAMPLES}, fewer for wide runs (many joints, a floating base, "
+                          f"--wrenches) so a chunk needs about {defaults.CHUNK_BYTES >> 20} MiB]."),
     )
 
 
