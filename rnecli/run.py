@@ -124,7 +124,7 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 writer_options: dict | None = None, read_options: dict | None = None,
                 tf: bool | None = None, tf_max_rate: float = TF_MAX_RATE,
                 record: dict | None = None, window=None,
-                extra_columns: Sequence["ExtraColumns"] = ()) -> RunSummary:
+                extra_columns: Sequence["ExtraColumns"] = (), tf_world_frame: str | None = None) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
@@ -132,10 +132,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     ``observers`` see every result chunk, then the summary. ``writer_options``/``read_options`` go
     to the format's writer/reader. ``tf``: an MCAP output also gets the robot's link poses on
     ``/tf`` (at most ``tf_max_rate`` per s), ``/tf_static`` and ``/robot_description``
-    (:mod:`rnecli.transforms`); None = for URDF robots. Raises :class:`InputError` on bad input;
-    nothing is left at ``output_path`` then. ``output_path=None``: a check-only run, nothing is
-    written (the observers, e.g. a report, still see every chunk). ``record``: more provenance
-    (:class:`RunInfo` fields such as ``margins`` and ``argv``) for the metadata. ``window``: a
+    (:mod:`rnecli.transforms`); None = for URDF robots; ``tf_world_frame``: a floating base's parent
+    frame on ``/tf`` (default: the URDF floating joint's world link, else ``world``). Raises
+    :class:`InputError` on bad input; nothing is left at ``output_path`` then. ``output_path=None``:
+    a check-only run, nothing is written (the observers, e.g. a report, still see every chunk).
+    ``record``: more provenance (:class:`RunInfo` fields such as ``margins`` and ``argv``) for the
+    metadata. ``window``: a
     :class:`~rnecli.window.SampleWindow` (time window and decimation), applied to the samples as
     read, before derivatives.
     """
@@ -182,9 +184,9 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     writer_options = dict(writer_options or {})
     tf = writer_options.pop("tf", tf)
     tf_max_rate = writer_options.pop("tf_max_rate", tf_max_rate)
-    # /tf follows the joints from the robot's root; a floating base's own pose is not on /tf yet, so a
-    # floating-base run writes none rather than a robot pinned to the origin.
-    tree = None if model.floating else output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
+    tf_world_frame = writer_options.pop("tf_world_frame", tf_world_frame)
+    # /tf: the link tree from the robot's root; a floating base's pose in the world before it.
+    tree = output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate, world_frame=tf_world_frame)
     sampler = TfSampler(tree) if tree is not None else None
     # The result and its sidecar are committed together (into the caller's transaction, if any).
     transaction = OutputTransaction()
@@ -225,7 +227,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 mapping.update(columns.compute(model, chunk, options))
             deviation = max(deviation, chunk.trajectory.metadata.get("quaternion_deviation", 0.0))
             if sampler is not None:  # the link poses of the samples that get a /tf message
-                mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position)
+                mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position,
+                                               chunk.trajectory.base_position, chunk.trajectory.base_orientation)
             writer.write(mapping)
             peak.update(np.abs(chunk.result.tau), chunk.trajectory.time)
             samples += chunk.trajectory.n_samples

@@ -17,6 +17,12 @@ transform from parent link P to child link C is
 
 and composing them from the base gives the world pose body_poses gives. Units: m; rotations as
 unit quaternions (x, y, z, w); times as the trajectory's (s), ``/tf`` at most ``max_rate`` per s.
+
+A floating base (``model.floating``) adds one moving transform before the joints': the base link's
+pose in the world frame, from the trajectory's ``base/position`` and ``base/orientation`` (the pose
+of the base axes in gravity's frame, the same numbers), so that a viewer shows the robot moving
+through space. The world frame is named ``world_frame`` (``--world-frame``), else the parent link of
+the URDF's own ``floating`` joint (a viewer then finds that link too), else :data:`WORLD_FRAME`.
 """
 
 from __future__ import annotations
@@ -29,6 +35,9 @@ from .defaults import TF_MAX_RATE
 from .dynamics import expand_mimic, joint_transforms
 from .io.tf import TfTree
 from .model import RobotModel
+
+#: The parent frame of a floating base's /tf transform when neither --world-frame nor the URDF names one.
+WORLD_FRAME = "world"
 
 
 def robot_description(robot_path) -> str | None:
@@ -93,7 +102,8 @@ class LinkTree:
     """The TF tree of a model (module doc): which link pairs each transform joins, the constant
     ones' values, and the moving ones' values along a trajectory."""
 
-    def __init__(self, model: RobotModel, description: str | None = None, *, max_rate: float = TF_MAX_RATE):
+    def __init__(self, model: RobotModel, description: str | None = None, *, max_rate: float = TF_MAX_RATE,
+                 world_frame: str | None = None):
         if not (max_rate > 0 and np.isfinite(max_rate)):
             raise ValueError(f"LinkTree: max_rate must be a positive number of Hz, got {max_rate}")
         self.model = model
@@ -115,6 +125,13 @@ class LinkTree:
         self.moving = [(parent_of(link), link) for link in model.link_names]
         self._body_links = set(body_link.values())
         self.fixed = [(parent_of(link), link) for link in model.frames if link != model.base_link and link not in own]
+        #: A floating base's transform, (world frame, base link), or None (module doc).
+        self.base_edge: tuple[str, str] | None = None
+        if model.floating:
+            world = world_frame or parents.get(model.base_link) or WORLD_FRAME
+            if world in model.frames:
+                raise ValueError(f"LinkTree: the world frame '{world}' is a link of the robot")
+            self.base_edge = (world, model.base_link)
 
     def _inverse_parent(self, parent: str):
         frame = self.model.frames[parent]
@@ -142,15 +159,26 @@ class LinkTree:
             translation[:, i] = translation[:, i] @ Rinv.T + pinv
         return rotation, translation
 
-    def moving_values(self, q: np.ndarray) -> np.ndarray:
-        """(T, n, 7): translation (m) and quaternion (x, y, z, w) of each moving joint's transform."""
+    def moving_values(self, q: np.ndarray, base_position: np.ndarray | None = None,
+                      base_orientation: np.ndarray | None = None) -> np.ndarray:
+        """(T, E, 7): translation (m) and quaternion (x, y, z, w) of each moving transform, in the
+        order of :meth:`tf_tree`'s ``dynamic``: a floating base's first (its world ``base_position``
+        (T, 3) m and ``base_orientation`` (T, 4) x y z w, required then), then each moving joint's."""
         rotation, translation = self.moving_transforms(q)
-        return np.concatenate([translation, rotation_to_quaternion(rotation)], axis=-1)
+        values = np.concatenate([translation, rotation_to_quaternion(rotation)], axis=-1)
+        if self.base_edge is None:
+            return values
+        if base_position is None or base_orientation is None:
+            raise ValueError("LinkTree.moving_values: a floating base needs base_position and base_orientation")
+        # The base's pose is the trajectory's own numbers (unit quaternions, as the reader normalised them).
+        base = np.concatenate([np.asarray(base_position, float), np.asarray(base_orientation, float)], axis=-1)
+        return np.concatenate([base[:, None, :], values], axis=1)
 
     def tf_tree(self) -> TfTree:
         """What the MCAP writer needs: the frame pairs, the static values, the URDF text."""
         static = tuple((p, c, v) for (p, c), v in zip(self.fixed, self.static_values()))
-        return TfTree(dynamic=tuple(self.moving), static=static, robot_description=self.description,
+        base = (self.base_edge,) if self.base_edge is not None else ()
+        return TfTree(dynamic=base + tuple(self.moving), static=static, robot_description=self.description,
                       max_rate=self.max_rate)
 
 
@@ -164,11 +192,14 @@ class TfSampler:
         self._t0: float | None = None
         self._last_slot = -1
 
-    def sample(self, time: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(rows (m,), values (m, n, 7)) for a chunk's ``time`` (T,) s and ``q`` (T, dof)."""
+    def sample(self, time: np.ndarray, q: np.ndarray, base_position: np.ndarray | None = None,
+               base_orientation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(rows (m,), values (m, E, 7)) for a chunk's ``time`` (T,) s and ``q`` (T, dof) (and a
+        floating base's pose, (T, 3) m and (T, 4), see :meth:`LinkTree.moving_values`)."""
         time = np.asarray(time, float)
         if len(time) == 0:
-            return np.empty(0, np.int64), np.empty((0, len(self.tree.moving), 7))
+            edges = len(self.tree.moving) + (self.tree.base_edge is not None)
+            return np.empty(0, np.int64), np.empty((0, edges, 7))
         if self._t0 is None:
             self._t0 = float(time[0])
         # 1e-9: a sample exactly on a slot boundary (t = k/rate, up to rounding) opens that slot.
@@ -177,14 +208,18 @@ class TfSampler:
         rows = np.flatnonzero(first & (slots > self._last_slot))
         if rows.size:
             self._last_slot = int(slots[rows[-1]])
-        return rows, self.tree.moving_values(np.asarray(q, float)[rows])
+        def picked(values):
+            return None if values is None else np.asarray(values, float)[rows]
+        return rows, self.tree.moving_values(np.asarray(q, float)[rows], picked(base_position),
+                                             picked(base_orientation))
 
 
 def output_tree(model: RobotModel, robot_path, output_path, enabled: bool | None = None, *,
-                max_rate: float = TF_MAX_RATE) -> LinkTree | None:
+                max_rate: float = TF_MAX_RATE, world_frame: str | None = None) -> LinkTree | None:
     """The TF tree an output gets, or None: only MCAP outputs carry one; ``enabled`` None means
     "when the robot is a URDF" (a viewer draws the robot from ``/robot_description``), True
-    always (a DH robot: its frames only), False never."""
+    always (a DH robot: its frames only), False never. ``world_frame``: a floating base's parent
+    frame (see the module doc)."""
     from .io import result_format
 
     if enabled is False or output_path is None or str(output_path) == "-" or result_format(output_path) != ".mcap":
@@ -192,4 +227,4 @@ def output_tree(model: RobotModel, robot_path, output_path, enabled: bool | None
     description = robot_description(robot_path)
     if enabled is None and description is None:
         return None
-    return LinkTree(model, description, max_rate=max_rate)
+    return LinkTree(model, description, max_rate=max_rate, world_frame=world_frame)

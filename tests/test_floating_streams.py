@@ -84,3 +84,121 @@ def write_standing_csv(path, model, T, *, loads=()):
     data = np.column_stack(list(columns.values()))
     path.write_text(",".join(columns) + "\n" + "\n".join(",".join(repr(float(x)) for x in row) for row in data) + "\n")
     return columns
+
+
+# ----- /tf with a floating base --------------------------------------------------------------------
+
+
+def decoded(path, topics):
+    """{topic: [(log_time, message)]} through the mcap reader and mcap-ros2-support's decoder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict = {t: [] for t in topics}
+    with open(path, "rb") as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for _, channel, message, value in reader.iter_decoded_messages(topics=list(topics)):
+            out[channel.topic].append((message.log_time, value))
+    return out
+
+
+def composed(static, transforms, root):
+    """Each frame's pose (R, p) in ``root``, composing the parent→child transforms."""
+    from rnecli.transforms import quaternion_to_rotation
+
+    edges = {}
+    for t in list(static) + list(transforms):
+        tr, rot = t.transform.translation, t.transform.rotation
+        edges[t.child_frame_id] = (t.header.frame_id, quaternion_to_rotation([rot.x, rot.y, rot.z, rot.w]),
+                                   np.array([tr.x, tr.y, tr.z]))
+    poses = {root: (np.eye(3), np.zeros(3))}
+
+    def pose(frame):
+        if frame not in poses:
+            parent, R, p = edges[frame]
+            Rp, pp = pose(parent)
+            poses[frame] = (Rp @ R, Rp @ p + pp)
+        return poses[frame]
+    for frame in edges:
+        pose(frame)
+    return poses
+
+
+def cli(*args):
+    from click.testing import CliRunner
+
+    from rnecli.cli import main
+
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.mark.parametrize("robot,world,extra", [("solo12", "world", ()), ("solo12", "odom", ("--world-frame", "odom")),
+                                               ("talos_reduced", "map", ("--world-frame", "map", "--chunk-size", "9"))])
+def test_mcap_tf_carries_the_floating_base_pose_then_the_link_tree(tmp_path, robot, world, extra):
+    from rnecli.dynamics import body_poses, expand_mimic
+    from rnecli.transforms import quaternion_to_rotation
+
+    path = DATA / f"{robot}.urdf"
+    model = load_robot(path).with_floating_base()
+    log = tmp_path / "walk.csv"
+    columns = write_standing_csv(log, model, 60)
+    out = tmp_path / "walk.mcap"
+    result = cli("torques", path, log, "-o", out, "--floating-base", "-q", *extra)
+    assert result.exit_code == 0, result.stderr
+    messages = decoded(out, ["/tf", "/tf_static", "/robot_description", "/rnecli/base_wrench"])
+    assert len(messages["/tf_static"]) == 1 and len(messages["/robot_description"]) == 1
+    assert messages["/robot_description"][0][1].data == path.read_text(encoding="utf-8")
+    static = messages["/tf_static"][0][1].transforms
+    tf = messages["/tf"]
+    time = columns["time"]
+    # 100 Hz of trajectory time at 100 Hz samples: every sample gets its /tf message.
+    assert [t for t, _ in tf] == [int(round(x * 1e9)) for x in time]
+    q = np.column_stack([columns[f"position/{n}"] for n in model.independent_names])
+    p_base = np.column_stack([columns[f"base/position/{a}"] for a in "xyz"])
+    quat = np.column_stack([columns[f"base/orientation/{a}"] for a in "xyzw"])
+    R_base = quaternion_to_rotation(quat)
+    R_body, p_body = body_poses(model, expand_mimic(model, q))  # in the base frame
+    worst = 0.0
+    for k, (_, message) in enumerate(tf):
+        first = message.transforms[0]  # the base's pose comes first, from the world frame
+        assert (first.header.frame_id, first.child_frame_id) == (world, model.base_link)
+        poses = composed(static, message.transforms, world)
+        assert set(poses) == set(model.frames) | {world}  # every link reachable from the world
+        R0, p0 = poses[model.base_link]
+        worst = max(worst, np.abs(R0 - R_base[k]).max(), np.abs(p0 - p_base[k]).max())
+        for i, link in enumerate(model.link_names):
+            R, p = poses[link]
+            worst = max(worst, np.abs(R - R_base[k] @ R_body[k, i]).max(),
+                        np.abs(p - (R_base[k] @ p_body[k, i] + p_base[k])).max())
+    assert worst < 1e-12, worst
+    assert len(messages["/rnecli/base_wrench"]) == len(time)
+
+
+def test_tf_world_frame_of_a_urdf_floating_joint_and_misuse(tmp_path):
+    from rnecli.transforms import LinkTree, robot_description
+
+    text = (DATA / "g1_29dof_with_hand_rev_1_0.urdf").read_text()
+    text = text.replace("<!-- <link name=\"world\"></link>", "<link name=\"world\"></link>")
+    text = text.replace("<child link=\"pelvis\"/>\n  </joint> -->", "<child link=\"pelvis\"/>\n  </joint>")
+    g1 = tmp_path / "g1.urdf"
+    g1.write_text(text)
+    model = load_robot(g1)
+    assert model.floating
+    # The URDF's own world link is the base's parent (a viewer finds it in /robot_description).
+    tree = LinkTree(model, robot_description(g1))
+    assert tree.tf_tree().dynamic[0] == ("world", "pelvis")
+    assert LinkTree(model, robot_description(g1), world_frame="odom").tf_tree().dynamic[0] == ("odom", "pelvis")
+    arm = ROOT / "sample_data" / "arm7.urdf"
+    assert LinkTree(load_robot(arm), robot_description(arm)).base_edge is None  # a fixed base: no world edge
+    log = tmp_path / "walk.csv"
+    solo = DATA / "solo12.urdf"
+    write_standing_csv(log, load_robot(solo).with_floating_base(), 10)
+    # --world-frame where it would be ignored, or naming a link: usage errors, nothing written.
+    for args, expected in (((solo, log, "-o", tmp_path / "o.csv", "--floating-base", "--world-frame", "odom"),
+                            "--world-frame"),
+                           ((solo, log, "-o", tmp_path / "o.mcap", "--world-frame", "odom"), "floating base"),
+                           ((solo, log, "-o", tmp_path / "o.mcap", "--floating-base", "--world-frame", "base_link"),
+                            "link of the robot")):
+        result = cli("torques", *args)
+        assert result.exit_code == 2 and expected in result.stderr, result.stderr
+    assert not list(tmp_path.glob("o.*"))

@@ -103,9 +103,9 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, schedu
     mcap_read = mcap_in.reader_options(changed_only=True)
     from ..io import COLUMNAR_FORMATS, MESSAGE_LOG_FORMATS, is_message_log
 
-    # A floating base's and the loads' MCAP topics (an error when no input is an MCAP file).
-    has_mcap = any(f.lower().endswith(".mcap") for f in files)
-    auxiliary = floating.reader_options("inputs.mcap" if has_mcap else "inputs.csv")
+    # A floating base's and the loads' MCAP/bag topics (an error when no input is an MCAP file or a bag).
+    has_mcap = any(is_message_log(f) for f in files)
+    auxiliary = floating.reader_options("inputs.mcap" if has_mcap else "inputs.csv", f"results{extension}")
     if any(auxiliary.get(key) for key in ("base_topic", "base_frame", "wrench_topics", "exerted_topics")):
         mcap_read.update(auxiliary)
     if mcap_read and not any(is_message_log(f) for f in files):
@@ -120,6 +120,9 @@ def batch(ctx, robot, inputs, output_dir, output_format, jobs, scheduler, schedu
         if extension != ".mcap":
             raise click.BadParameter("applies to MCAP results (--output-format mcap)", param_hint="--output-topic")
         writer_options["output_topic"] = mcap_out.output_topic
+    world_frame = floating.tf_world_frame(model, f"results{extension}")  # a floating base's /tf parent
+    if world_frame:
+        writer_options["tf_world_frame"] = world_frame
     viewer = McapViewer.from_params(ctx)
     for name in viewer.changed:
         if extension != ".mcap":

@@ -988,14 +988,20 @@ class FloatingBase(OptionGroup):
 
     MCAP_FIELDS = ("base_topic", "base_frame", "world_frame", "wrench_topics", "exerted_topics", "sync_tolerance")
 
-    def reader_options(self, trajectory) -> dict:
-        """The MCAP reader's options for the base and wrench topics (a usage error on a CSV trajectory,
-        where they would be silently ignored)."""
-        given = [name for name in self.MCAP_FIELDS if name in self.changed]
-        if not str(trajectory).lower().endswith(".mcap"):
+    def reader_options(self, trajectory, output=None) -> dict:
+        """The MCAP/bag reader's options for the base and wrench topics (a usage error on a CSV
+        trajectory, where they would be silently ignored). ``--world-frame`` also names the parent
+        frame of a floating base's ``/tf`` transform in an ``.mcap`` ``output``."""
+        from ..io import is_message_log
+
+        mcap_output = output is not None and str(output).lower().endswith(".mcap")
+        # --world-frame names the output's world frame too: not an input-only option then.
+        given = [name for name in self.MCAP_FIELDS if name in self.changed
+                 and not (name == "world_frame" and mcap_output and not self.base_frame)]
+        if not is_message_log(trajectory):
             if given:
-                raise click.BadParameter("only applies to .mcap trajectories (a CSV gives base/… and "
-                                         "wrench/… columns)", param_hint=flag(given[0]))
+                raise click.BadParameter("only applies to MCAP and bag trajectories (a CSV or Parquet file "
+                                         "gives base/… and wrench/… columns)", param_hint=flag(given[0]))
             return {}
         for name in ("base_topic", "base_frame"):
             if getattr(self, name) and not self.floating_base:
@@ -1003,11 +1009,25 @@ class FloatingBase(OptionGroup):
         if self.base_topic and self.base_frame:
             raise click.BadParameter("give the base's motion once: --base-topic (Odometry) or --base-frame (/tf)",
                                      param_hint="--base-frame")
-        if self.world_frame and not self.base_frame:
-            raise click.BadParameter("applies with --base-frame", param_hint="--world-frame")
-        return {"base_topic": self.base_topic, "base_frame": self.base_frame, "world_frame": self.world_frame,
+        if self.world_frame and not self.base_frame and not mcap_output:
+            raise click.BadParameter("applies with --base-frame, or to an .mcap output with a floating base",
+                                     param_hint="--world-frame")
+        return {"base_topic": self.base_topic, "base_frame": self.base_frame,
+                "world_frame": self.world_frame if self.base_frame else None,
                 "wrench_topics": self.wrench_topics, "exerted_topics": self.exerted_topics,
                 "tolerance": self.sync_tolerance}
+
+    def tf_world_frame(self, model: RobotModel, output) -> str | None:
+        """The parent frame of a floating base's ``/tf`` transform in an MCAP result (``--world-frame``;
+        None: the default, see :mod:`rnecli.transforms`); a usage error when it would be ignored."""
+        mcap_output = output is not None and str(output).lower().endswith(".mcap")
+        if self.world_frame and not self.base_frame and mcap_output and not model.floating:
+            raise click.BadParameter("applies with a floating base (--floating-base, or a URDF floating joint)",
+                                     param_hint="--world-frame")
+        if self.world_frame and self.world_frame in model.frames:
+            raise click.BadParameter(f"'{self.world_frame}' is a link of the robot: name the fixed frame the base "
+                                     "moves in", param_hint="--world-frame")
+        return self.world_frame if mcap_output and model.floating else None
 
     def model(self, model: RobotModel, robot) -> RobotModel:
         """``model`` with its base free when asked (a URDF floating joint frees it anyway)."""
@@ -1048,7 +1068,9 @@ def floating_base_options() -> Decorator:
                           "(and /tf_static) transforms, chains of transforms composed; its rates are derived."),
         click.option("--world-frame", metavar="FRAME",
                      help="With --base-frame: the fixed frame the base's pose is taken in [default: the topmost "
-                          "frame above the base]."),
+                          "frame above the base]. In an .mcap output with a floating base: the parent frame of "
+                          "the base's /tf transform (the base's pose in the world; Foxglove's fixed frame) "
+                          "[default: the URDF floating joint's parent link, else 'world']."),
         click.option("--wrench-topic", "wrench_topics", multiple=True, metavar="TOPIC",
                      help="MCAP input: a geometry_msgs/msg/WrenchStamped force/torque sensor topic; "
                           "header.frame_id names a link or fixed frame of the model. A sensor publishes the "

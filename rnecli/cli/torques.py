@@ -156,7 +156,7 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
     warn_model(robot, model, quiet)
     options = model_options.torque_options(model)
     read_options, writer_options = format_options(mcap_in, mcap_out, trajectory, output)
-    read_options.update(floating.reader_options(trajectory))
+    read_options.update(floating.reader_options(trajectory, output))
     viewer.check(trajectory, output)
     if viewer.start_time is not None:
         writer_options["start_time_ns"] = viewer.start_time_ns()
@@ -202,7 +202,8 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
                               read_options=read_options, writer_options=writer_options, record=record,
                               window=window, **viewer.run_options(),
                               extra_columns=floating_extra_columns(model, centroidal=floating.centroidal,
-                                                                   components=analysis.components))
+                                                                   components=analysis.components),
+                              tf_world_frame=floating.tf_world_frame(model, output))
     except BaseException as error:
         if recorder is not None:
             recorder.abort()  # no partial recording
