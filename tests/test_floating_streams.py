@@ -202,3 +202,87 @@ def test_tf_world_frame_of_a_urdf_floating_joint_and_misuse(tmp_path):
         result = cli("torques", *args)
         assert result.exit_code == 2 and expected in result.stderr, result.stderr
     assert not list(tmp_path.glob("o.*"))
+
+
+# ----- Parquet/Feather with base/… and wrench/… columns ----------------------------------------------
+
+
+def write_table(path, columns: dict) -> None:
+    """The same columns as a Parquet or Feather file (float64, bit for bit the CSV's numbers)."""
+    import pyarrow as pa
+
+    table = pa.table({name: pa.array(np.asarray(values, float)) for name, values in columns.items()})
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        pq.write_table(table, path, row_group_size=23)  # several row groups: blocks ≠ chunks
+    else:
+        import pyarrow.feather as feather
+
+        feather.write_feather(table, path, chunksize=23)
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".feather"])
+def test_columnar_input_with_base_and_wrench_columns_equals_the_csv(tmp_path, suffix):
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    robot = DATA / "solo12.urdf"
+    model = load_robot(robot).with_floating_base()
+    feet = ("FL_FOOT", "HR_FOOT")
+    log = tmp_path / "walk.csv"
+    columns = write_standing_csv(log, model, 150, loads=feet)
+    # A base twist given for half the fields (the rest derived), and a quaternion off unit norm by 1e-4
+    # (normalised with a warning, by both readers alike).
+    columns["base/angular_velocity/x"], columns["base/angular_velocity/y"] = np.sin(columns["time"]), 0 * columns["time"]
+    columns["base/angular_velocity/z"] = np.cos(columns["time"])
+    columns["base/orientation/w"] = columns["base/orientation/w"] * (1 + 1e-4)
+    log.write_text(",".join(columns) + "\n" + "\n".join(",".join(repr(float(x)) for x in row)
+                                                         for row in np.column_stack(list(columns.values()))) + "\n")
+    table = tmp_path / f"walk{suffix}"
+    write_table(table, columns)
+    options = TorqueOptions(wrenches=True)
+    out_csv, out_table = tmp_path / "from_csv.parquet", tmp_path / "from_table.parquet"
+    a = run_torques(robot, log, out_csv, options, model=model, read_options={"chunk_rows": 64})
+    b = run_torques(robot, table, out_table, options, model=model, read_options={"chunk_rows": 41})
+    assert a.warnings == [w.replace(str(table), str(log)) for w in b.warnings] and len(a.warnings) == 1
+    import pyarrow.parquet as pq
+
+    left, right = pq.read_table(out_csv), pq.read_table(out_table)
+    assert left.column_names == right.column_names and "base/force/z" in left.column_names
+    for name in left.column_names:  # bit for bit
+        np.testing.assert_array_equal(right.column(name).to_numpy(), left.column(name).to_numpy(), err_msg=name)
+    # The loads matter (not silently dropped): without them the base wrench differs.
+    bare = {k: v for k, v in columns.items() if not k.startswith("wrench/")}
+    write_table(tmp_path / f"bare{suffix}", bare)
+    run_torques(robot, tmp_path / f"bare{suffix}", tmp_path / "bare.parquet", options, model=model)
+    assert not np.allclose(pq.read_table(tmp_path / "bare.parquet").column("base/force/z").to_numpy(),
+                           left.column("base/force/z").to_numpy())
+
+
+def test_columnar_bad_base_and_wrench_columns_are_one_clear_line(tmp_path):
+    from conftest import assert_one_line_input_error
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    robot = DATA / "solo12.urdf"
+    model = load_robot(robot).with_floating_base()
+    columns = write_standing_csv(tmp_path / "walk.csv", model, 30, loads=("no_such_link",))
+    out = tmp_path / "o.csv"
+
+    def run(table):
+        return lambda: run_torques(robot, table, out, TorqueOptions(), model=model)
+    bad_link = tmp_path / "link.parquet"
+    write_table(bad_link, columns)
+    assert_one_line_input_error(run(bad_link), bad_link, "column 'wrench/no_such_link/force/x'")
+    quaternion = dict(columns)
+    quaternion["base/orientation/w"] = columns["base/orientation/w"].copy()
+    quaternion["base/orientation/w"][7] = 3.0
+    bad_quaternion = tmp_path / "quaternion.parquet"
+    write_table(bad_quaternion, quaternion)
+    assert_one_line_input_error(run(bad_quaternion), bad_quaternion, "row 8, columns 'base/orientation/x|y|z|w'")
+    missing = {k: v for k, v in columns.items() if k != "base/position/y" and not k.startswith("wrench/")}
+    bad_header = tmp_path / "header.feather"
+    write_table(bad_header, missing)
+    assert_one_line_input_error(run(bad_header), bad_header, "no 'base/position/y'")
+    assert not out.exists()

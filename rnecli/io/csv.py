@@ -18,9 +18,12 @@ import numpy as np
 
 from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
-from ..trajectory import BASE_FIELDS, Trajectory, check_finite
+from ..trajectory import BASE_FIELDS, Trajectory
 from .atomic import AtomicOutput
-from .table import QUANTITIES, check_increasing, joint_series, rechunked
+# The floating base's and the loads' columns are parsed by io/table.py for every table format (names
+# kept importable from here).
+from .table import (BASE_COLUMNS, QUANTITIES, base_and_load_series, check_increasing, joint_series,  # noqa: F401
+                    parse_base_and_load_columns, rechunked)
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -56,80 +59,6 @@ def parse_header(columns, source, *, require_time=True):
     if not layout["position"]:
         raise InputError(source, "header", "expected position columns ('position/<joint>' or '<joint>')")
     return time_column, layout
-
-
-#: A floating base's input columns: ``base/<field>/<axis>`` (docs/method.md, "A floating base").
-BASE_COLUMNS = {"position": "xyz", "orientation": "xyzw", "linear_velocity": "xyz", "angular_velocity": "xyz",
-                "linear_acceleration": "xyz", "angular_acceleration": "xyz"}
-
-
-def parse_base_and_load_columns(columns, source):
-    """The floating base's and the time-varying loads' columns of a header.
-
-    Returns ``(base, loads)``: ``base`` {field: [column per axis]} for each complete ``base/<field>/…``
-    group (see :data:`BASE_COLUMNS`); ``loads`` {link: [6 columns or None]}: ``wrench/<link>/force/x|y|z``
-    then ``wrench/<link>/moment/x|y|z`` (a missing force or moment group is zero). A group with some of
-    its axes only is an error naming the first one missing."""
-    names = set(columns)
-    base: dict[str, list[str]] = {}
-    for field, axes in BASE_COLUMNS.items():
-        group = [f"base/{field}/{axis}" for axis in axes]
-        found = [c for c in group if c in names]
-        if found and len(found) < len(group):
-            missing = next(c for c in group if c not in names)
-            raise InputError(source, "header", f"has '{found[0]}' but no '{missing}' (give every axis of "
-                             f"base/{field}, or none)")
-        if found:
-            base[field] = group
-    if base and not ("position" in base and "orientation" in base):
-        what = "base/position/x|y|z" if "position" not in base else "base/orientation/x|y|z|w"
-        raise InputError(source, "header", f"has base/ columns but not {what} (a floating base needs its pose)")
-    loads: dict[str, list] = {}
-    for name in columns:
-        parts = name.split("/")
-        if len(parts) < 4 or parts[0] != "wrench" or parts[-2] not in ("force", "moment"):
-            continue
-        link = "/".join(parts[1:-2])
-        if link in loads:
-            continue
-        entry: list = []
-        for kind in ("force", "moment"):
-            group = [f"wrench/{link}/{kind}/{axis}" for axis in "xyz"]
-            found = [c for c in group if c in names]
-            if found and len(found) < 3:
-                missing = next(c for c in group if c not in names)
-                raise InputError(source, "header", f"has '{found[0]}' but no '{missing}' (give x, y and z)")
-            entry += group if found else [None] * 3
-        loads[link] = entry
-    return base, loads
-
-
-def _base_and_load_series(column, rows: int, base, loads, source, first_row) -> dict:
-    """This block's floating-base and load series (the orientation checked and normalised, 3.72);
-    ``column(name, first_row)`` is a parsed float64 column of the block."""
-    from .. import rotations
-
-    series: dict = {}
-    for field, group in base.items():
-        values = np.column_stack([column(c, first_row) for c in group])
-        check_finite(values, group, source, None, first_row=first_row)
-        if field == "orientation":
-            values, deviation = rotations.normalised(values)
-            worst = int(np.argmax(deviation))
-            if deviation[worst] > rotations.UNIT_ERROR:
-                raise InputError(source, f"row {first_row + worst}, columns 'base/orientation/x|y|z|w'",
-                                 f"expected a unit quaternion, got norm {1.0 + float(deviation[worst]):.6g} "
-                                 f"(beyond 1 ± {rotations.UNIT_ERROR:g})")
-            series["quaternion_deviation"] = np.full(rows, float(deviation[worst]))
-        series[f"base_{field}"] = values
-    for link, group in loads.items():
-        values = np.zeros((rows, 6))
-        for k, name in enumerate(group):
-            if name is not None:
-                values[:, k] = column(name, first_row)
-        check_finite(values, [c or "" for c in group], source, None, first_row=first_row)
-        series[f"load:{link}"] = values
-    return series
 
 
 def _header_preview(columns, shown=5) -> str:
@@ -347,7 +276,7 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
                 series["time_ns"] = stamps
             series.update(joint_series(column, rows, joints, layout, present, source, first_row))
             if base or loads:
-                series.update(_base_and_load_series(column, rows, base, loads, source, first_row))
+                series.update(base_and_load_series(column, rows, base, loads, source, first_row))
             first_row += rows
             yield series
 

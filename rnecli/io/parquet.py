@@ -1,8 +1,9 @@
 """Parquet and Arrow IPC (Feather v2) trajectories in, results out: the CSV columns, columnar.
 
 The same column names as CSV (:mod:`rnecli.io.csv`): input ``time`` (s), ``position/<joint>`` or a
-bare ``<joint>``, optional ``velocity/…``, ``acceleration/…``, ``effort/…`` (any numeric type,
-read as float64; other columns are not read); output ``time``, ``position/…`` … ``effort/…``,
+bare ``<joint>``, optional ``velocity/…``, ``acceleration/…``, ``effort/…``, a floating base's
+``base/…`` and the loads' ``wrench/<link>/…`` (any numeric type, read as float64; other columns are
+not read); output ``time``, ``position/…`` … ``effort/…``,
 extra series, ``force|moment/<joint>/x|y|z``, all float64, so values round-trip bit for bit (no
 text in between). By extension: ``.parquet``; ``.feather`` or ``.arrow`` (Arrow IPC file format;
 an IPC *stream* is read too).
@@ -30,7 +31,8 @@ from ..errors import InputError
 from ..trajectory import Trajectory
 from .atomic import AtomicOutput
 from .csv import parse_header, result_columns
-from .table import QUANTITIES, check_increasing, joint_series, rechunked
+from .table import (QUANTITIES, base_and_load_fields, base_and_load_series, check_increasing, joint_series,
+                    parse_base_and_load_columns, rechunked)
 
 PARQUET_SUFFIXES = (".parquet",)
 ARROW_SUFFIXES = (".feather", ".arrow")
@@ -121,6 +123,9 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
                              f"(give {quantity}/<joint> for every joint, or for none)")
     used = ([time_column] if time_column else []) + [layout[q][j] for q in QUANTITIES
                                                      if q == "position" or present[q] for j in joints]
+    # A floating base's and the loads' columns: the CSV reader's parsing (io/table.py), the same checks.
+    base, loads = parse_base_and_load_columns(header, name)
+    used += [c for group in base.values() for c in group] + [c for g in loads.values() for c in g if c]
     for column in used:
         kind = source.schema.field(column).type
         if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
@@ -139,7 +144,10 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
                 last_time = check_increasing(time, last_time, name, first_row, time_column)
             else:
                 time = np.arange(first_row - 1, first_row - 1 + rows, dtype=float)
-            yield {"time": time, **joint_series(column, rows, joints, layout, present, name, first_row)}
+            series = {"time": time, **joint_series(column, rows, joints, layout, present, name, first_row)}
+            if base or loads:
+                series.update(base_and_load_series(column, rows, base, loads, name, first_row))
+            yield series
             first_row += rows
 
     for series in rechunked(blocks_series(), chunk_rows):
@@ -150,9 +158,10 @@ def _chunk(series, start, stop, joints, source, file_joints) -> Trajectory:
     def cut(key):
         values = series.get(key)
         return None if values is None else values[start:stop]
+    fields, metadata = base_and_load_fields(series, start, stop)  # a floating base's and the loads' series
     return Trajectory(time=cut("time"), joint_names=joints, position=cut("position"), velocity=cut("velocity"),
                       acceleration=cut("acceleration"), effort=cut("effort"), source=source,
-                      metadata={"file_joints": file_joints})
+                      metadata={"file_joints": file_joints, **metadata}, **fields)
 
 
 def read_metadata(path) -> dict | None:
@@ -169,7 +178,7 @@ class ColumnarResultWriter:
 
     def __init__(self, path, joint_names, *, quantities=("position", "velocity", "acceleration", "effort"),
                  extra=(), wrenches=False, metadata=None, absolute_time: bool = False, compression: str | None = None,
-                 **_ignored):
+                 scalars=(), **_ignored):
         if str(path) == "-":
             raise InputError("-", None, "Parquet/Feather output cannot go to standard output (give a file name)")
         self.path = path
@@ -182,8 +191,10 @@ class ColumnarResultWriter:
         self.parquet = _is_parquet(path)
         # Parquet: snappy, its default (fast; float data compresses little anyway). Feather: lz4, pyarrow's default.
         self.compression = compression or ("snappy" if self.parquet else "lz4")
+        # Single columns after the per-joint ones, as in CSV: a floating base's base/force/x …, --centroidal's.
+        self.scalars = tuple(scalars)
         self.columns = result_columns(self.joint_names, quantities=self.quantities, extra=self.extra,
-                                      wrenches=wrenches)
+                                      wrenches=wrenches, scalars=self.scalars)
         self._output = AtomicOutput(path)
         self._writer = None
         self.rows = 0
@@ -224,6 +235,7 @@ class ColumnarResultWriter:
             for kind in ("force", "moment"):
                 values = np.asarray(chunk[kind], float)
                 arrays += [values[:, k, a] for k in range(len(self.joint_names)) for a in range(3)]
+        arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
         batch = pa.RecordBatch.from_arrays([pa.array(a) for a in arrays], schema=self._schema)
         assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
         if self.parquet:

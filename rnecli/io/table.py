@@ -2,7 +2,10 @@
 series of the block, checked; the time column's order across blocks; and re-cutting the blocks into
 chunks of exactly ``chunk_rows`` samples. Units and frames are the trajectory's (see
 :mod:`rnecli.trajectory`); ``column(name, first_row)`` is a block's parsed float64 column, and rows
-are numbered as the format numbers them (its error messages name them)."""
+are numbered as the format numbers them (its error messages name them). A floating base's
+``base/<field>/<axis>`` columns and the time-varying loads' ``wrench/<link>/force|moment/x|y|z``
+(docs/method.md, "A floating base") are found in a header and read from a block here too, so CSV
+and Parquet/Feather files give the same trajectory bit for bit."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from ..errors import InputError
-from ..trajectory import check_finite, check_time
+from ..trajectory import BASE_FIELDS, check_finite, check_time
 
 #: The per-joint quantities of a table's columns (``<quantity>/<joint>``), in output order.
 QUANTITIES = ("position", "velocity", "acceleration", "effort")
@@ -59,3 +62,94 @@ def rechunked(blocks: Iterable[dict], chunk_rows: int) -> Iterator[dict]:
             carry = {key: value[start:] for key, value in series.items()}
     if carry is not None:
         yield carry
+
+
+#: A floating base's input columns: ``base/<field>/<axis>`` (docs/method.md, "A floating base").
+BASE_COLUMNS = {"position": "xyz", "orientation": "xyzw", "linear_velocity": "xyz", "angular_velocity": "xyz",
+                "linear_acceleration": "xyz", "angular_acceleration": "xyz"}
+
+
+def parse_base_and_load_columns(columns, source):
+    """The floating base's and the time-varying loads' columns of a header.
+
+    Returns ``(base, loads)``: ``base`` {field: [column per axis]} for each complete ``base/<field>/…``
+    group (see :data:`BASE_COLUMNS`); ``loads`` {link: [6 columns or None]}: ``wrench/<link>/force/x|y|z``
+    then ``wrench/<link>/moment/x|y|z`` (a missing force or moment group is zero). A group with some of
+    its axes only is an error naming the first one missing."""
+    names = set(columns)
+    base: dict[str, list[str]] = {}
+    for field, axes in BASE_COLUMNS.items():
+        group = [f"base/{field}/{axis}" for axis in axes]
+        found = [c for c in group if c in names]
+        if found and len(found) < len(group):
+            missing = next(c for c in group if c not in names)
+            raise InputError(source, "header", f"has '{found[0]}' but no '{missing}' (give every axis of "
+                             f"base/{field}, or none)")
+        if found:
+            base[field] = group
+    if base and not ("position" in base and "orientation" in base):
+        what = "base/position/x|y|z" if "position" not in base else "base/orientation/x|y|z|w"
+        raise InputError(source, "header", f"has base/ columns but not {what} (a floating base needs its pose)")
+    loads: dict[str, list] = {}
+    for name in columns:
+        parts = name.split("/")
+        if len(parts) < 4 or parts[0] != "wrench" or parts[-2] not in ("force", "moment"):
+            continue
+        link = "/".join(parts[1:-2])
+        if link in loads:
+            continue
+        entry: list = []
+        for kind in ("force", "moment"):
+            group = [f"wrench/{link}/{kind}/{axis}" for axis in "xyz"]
+            found = [c for c in group if c in names]
+            if found and len(found) < 3:
+                missing = next(c for c in group if c not in names)
+                raise InputError(source, "header", f"has '{found[0]}' but no '{missing}' (give x, y and z)")
+            entry += group if found else [None] * 3
+        loads[link] = entry
+    return base, loads
+
+
+def base_and_load_series(column, rows: int, base, loads, source, first_row) -> dict:
+    """This block's floating-base and load series (the orientation checked and normalised, 3.72);
+    ``column(name, first_row)`` is a parsed float64 column of the block."""
+    from .. import rotations
+
+    series: dict = {}
+    for field, group in base.items():
+        values = np.column_stack([column(c, first_row) for c in group])
+        check_finite(values, group, source, None, first_row=first_row)
+        if field == "orientation":
+            values, deviation = rotations.normalised(values)
+            worst = int(np.argmax(deviation))
+            if deviation[worst] > rotations.UNIT_ERROR:
+                raise InputError(source, f"row {first_row + worst}, columns 'base/orientation/x|y|z|w'",
+                                 f"expected a unit quaternion, got norm {1.0 + float(deviation[worst]):.6g} "
+                                 f"(beyond 1 ± {rotations.UNIT_ERROR:g})")
+            series["quaternion_deviation"] = np.full(rows, float(deviation[worst]))
+        series[f"base_{field}"] = values
+    for link, group in loads.items():
+        values = np.zeros((rows, 6))
+        for k, name in enumerate(group):
+            if name is not None:
+                values[:, k] = column(name, first_row)
+        check_finite(values, [c or "" for c in group], source, None, first_row=first_row)
+        series[f"load:{link}"] = values
+    return series
+
+
+def base_and_load_fields(series: dict, start: int, stop: int) -> tuple[dict, dict]:
+    """(Trajectory keywords, metadata) of rows ``start:stop`` of a block's series as
+    :func:`base_and_load_series` made them: the ``base_*`` fields (:data:`rnecli.trajectory.BASE_FIELDS`),
+    the ``loads`` {link: (T, 6)}, and the largest quaternion deviation normalised away (warned about
+    after the run)."""
+    def cut(name):
+        values = series.get(name)
+        return None if values is None else values[start:stop]
+    fields: dict = {name: cut(name) for name in BASE_FIELDS}
+    fields["loads"] = {key[5:]: value[start:stop] for key, value in series.items() if key.startswith("load:")}
+    metadata: dict = {}
+    deviation = cut("quaternion_deviation")
+    if deviation is not None and deviation.size:
+        metadata["quaternion_deviation"] = float(deviation.max())
+    return fields, metadata
