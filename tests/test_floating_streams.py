@@ -234,7 +234,8 @@ def test_columnar_input_with_base_and_wrench_columns_equals_the_csv(tmp_path, su
     columns = write_standing_csv(log, model, 150, loads=feet)
     # A base twist given for half the fields (the rest derived), and a quaternion off unit norm by 1e-4
     # (normalised with a warning, by both readers alike).
-    columns["base/angular_velocity/x"], columns["base/angular_velocity/y"] = np.sin(columns["time"]), 0 * columns["time"]
+    columns["base/angular_velocity/x"] = np.sin(columns["time"])
+    columns["base/angular_velocity/y"] = 0 * columns["time"]
     columns["base/angular_velocity/z"] = np.cos(columns["time"])
     columns["base/orientation/w"] = columns["base/orientation/w"] * (1 + 1e-4)
     log.write_text(",".join(columns) + "\n" + "\n".join(",".join(repr(float(x)) for x in row)
@@ -285,4 +286,198 @@ def test_columnar_bad_base_and_wrench_columns_are_one_clear_line(tmp_path):
     bad_header = tmp_path / "header.feather"
     write_table(bad_header, missing)
     assert_one_line_input_error(run(bad_header), bad_header, "no 'base/position/y'")
+    assert not out.exists()
+
+
+# ----- base and wrench topics from ROS bags --------------------------------------------------------
+
+FEET = ("FL_FOOT", "HR_FOOT")
+
+
+def bag_events(model, seconds, t0_ns, *, tf_base=False):
+    """The messages of a legged robot's log, time ordered: (stamp ns, kind, values). /joint_states at
+    100 Hz, the base at 200 Hz (/odom, or /tf: odom → base_footprint → base_link), two foot sensors at
+    500 Hz and 1 kHz (sensor convention)."""
+    from test_floating_base import analytic_base
+
+    from rnecli.rotations import rotate_back
+
+    names = model.independent_names
+    k = np.arange(1, len(names) + 1)
+    events = []
+    for rate, kind in ((100, "joints"), (200, "base"), (500, 0), (1000, 1)):
+        step = 1_000_000_000 // rate
+        for i in range(int(seconds * rate) + 1):
+            ns = t0_ns + i * step
+            t = np.array([(ns - t0_ns) / 1e9])
+            if kind == "joints":
+                values = 0.4 * np.sin(np.outer(t, 0.7 + 0.1 * k) + k)[0]
+            elif kind == "base":
+                quat, w, _, p, p_d, _ = analytic_base(t)
+                values = (p[0], quat[0], rotate_back(quat, p_d)[0], w[0])
+            else:
+                values = np.array([np.sin((kind + 1) * t[0] + c) * s for c, s in zip(range(6), (5, 5, 30, 1, 1, 1))])
+            events.append((ns, kind, values))
+    events.sort(key=lambda e: (e[0], str(e[1])))
+    return names, events
+
+
+def write_bag(path, model, *, kind, seconds=1.0, tf_base=False, t0_ns=1_700_000_000_000_000_000):
+    """A bag written by rosbags' own writer: ``kind`` "ros1", "sqlite3" or "mcap" (rosbag2)."""
+    from rosbags.rosbag1 import Writer as Ros1Writer
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Ros2Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ros1 = kind == "ros1"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in store.types:  # ROS 1's store lacks it: the bag carries its definition
+        from rosbags.typesys import get_types_from_msg
+
+        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    T = store.types
+    names, events = bag_events(model, seconds, t0_ns, tf_base=tf_base)
+    seq = [0]
+
+    def header(ns, frame=""):
+        stamp = T["builtin_interfaces/msg/Time"](sec=int(ns) // 10**9, nanosec=int(ns) % 10**9)
+        seq[0] += 1
+        return (T["std_msgs/msg/Header"](seq=seq[0], stamp=stamp, frame_id=frame) if ros1
+                else T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame))
+
+    def vector(kind, values):
+        return T[f"geometry_msgs/msg/{kind}"](*values)
+
+    def transform(ns, parent, child, p, q):
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=header(ns, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](translation=vector("Vector3", p),
+                                                       rotation=vector("Quaternion", q)))
+    zeros = np.zeros(36)
+    writer = Ros1Writer(path) if ros1 else Ros2Writer(path, version=9, storage_plugin=(
+        StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3))
+    topics = {"joints": ("/joint_states", "sensor_msgs/msg/JointState"),
+              "base": ("/tf", "tf2_msgs/msg/TFMessage") if tf_base else ("/odom", "nav_msgs/msg/Odometry"),
+              0: (f"/ft/{FEET[0]}", "geometry_msgs/msg/WrenchStamped"),
+              1: (f"/ft/{FEET[1]}", "geometry_msgs/msg/WrenchStamped")}
+    with writer:
+        connections = {key: writer.add_connection(topic, msgtype, typestore=store)
+                       for key, (topic, msgtype) in topics.items()}
+        if tf_base:
+            static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=store)
+            message = T["tf2_msgs/msg/TFMessage"](transforms=[transform(t0_ns, "base_footprint", "base_link",
+                                                                        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))])
+            writer.write(static, t0_ns, store.serialize_ros1(message, "tf2_msgs/msg/TFMessage") if ros1
+                         else store.serialize_cdr(message, "tf2_msgs/msg/TFMessage"))
+        for ns, key, values in events:
+            if key == "joints":
+                message = T["sensor_msgs/msg/JointState"](header=header(ns), name=list(names), position=values,
+                                                          velocity=np.zeros(0), effort=np.zeros(0))
+            elif key == "base" and tf_base:
+                p, quat, _, _ = values
+                message = T["tf2_msgs/msg/TFMessage"](transforms=[transform(ns, "odom", "base_footprint", p, quat)])
+            elif key == "base":
+                p, quat, v, w = values
+                message = T["nav_msgs/msg/Odometry"](
+                    header=header(ns, "odom"), child_frame_id="base_link",
+                    pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                        pose=T["geometry_msgs/msg/Pose"](position=vector("Point", p),
+                                                         orientation=vector("Quaternion", quat)), covariance=zeros),
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=T["geometry_msgs/msg/Twist"](linear=vector("Vector3", v), angular=vector("Vector3", w)),
+                        covariance=zeros))
+            else:
+                message = T["geometry_msgs/msg/WrenchStamped"](
+                    header=header(ns, FEET[key]), wrench=T["geometry_msgs/msg/Wrench"](
+                        force=vector("Vector3", values[:3]), torque=vector("Vector3", values[3:])))
+            msgtype = topics[key][1]
+            data = store.serialize_ros1(message, msgtype) if ros1 else store.serialize_cdr(message, msgtype)
+            writer.write(connections[key], ns, data)
+    return path
+
+
+def write_equivalent_mcap(path, model, *, seconds=1.0, tf_base=False, t0_ns=1_700_000_000_000_000_000):
+    """The same messages as :func:`write_bag`, as an MCAP file by mcap-ros2-support's writer."""
+    from mcap_ros2.writer import Writer
+    from test_floating_base import _ODOMETRY_MSGDEF, _TF_MSGDEF
+
+    from rnecli.io.jointstate import JOINT_STATE_MSGDEF, WRENCH_STAMPED_MSGDEF
+
+    names, events = bag_events(model, seconds, t0_ns, tf_base=tf_base)
+
+    def header(ns, frame=""):
+        return {"stamp": {"sec": int(ns // 10**9), "nanosec": int(ns % 10**9)}, "frame_id": frame}
+
+    def transform(ns, parent, child, p, q):
+        return {"header": header(ns, parent), "child_frame_id": child,
+                "transform": {"translation": dict(zip("xyz", p)), "rotation": dict(zip("xyzw", q))}}
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        js = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE_MSGDEF)
+        od = writer.register_msgdef("nav_msgs/msg/Odometry", _ODOMETRY_MSGDEF)
+        tf = writer.register_msgdef("tf2_msgs/msg/TFMessage", _TF_MSGDEF)
+        ws = writer.register_msgdef("geometry_msgs/msg/WrenchStamped", WRENCH_STAMPED_MSGDEF)
+        if tf_base:
+            writer.write_message("/tf_static", tf, {"transforms": [transform(t0_ns, "base_footprint", "base_link",
+                                                                             (0, 0, 0), (0, 0, 0, 1))]},
+                                 log_time=t0_ns, publish_time=t0_ns)
+        for ns, key, values in events:
+            if key == "joints":
+                writer.write_message("/joint_states", js, {"header": header(ns), "name": list(names),
+                                                           "position": list(values), "velocity": [], "effort": []},
+                                     log_time=ns, publish_time=ns)
+            elif key == "base" and tf_base:
+                p, quat, _, _ = values
+                writer.write_message("/tf", tf, {"transforms": [transform(ns, "odom", "base_footprint", p, quat)]},
+                                     log_time=ns, publish_time=ns)
+            elif key == "base":
+                p, quat, v, w = values
+                writer.write_message("/odom", od, {
+                    "header": header(ns, "odom"), "child_frame_id": "base_link",
+                    "pose": {"pose": {"position": dict(zip("xyz", p)), "orientation": dict(zip("xyzw", quat))},
+                             "covariance": [0.0] * 36},
+                    "twist": {"twist": {"linear": dict(zip("xyz", v)), "angular": dict(zip("xyz", w))},
+                              "covariance": [0.0] * 36}}, log_time=ns, publish_time=ns)
+            else:
+                writer.write_message(f"/ft/{FEET[key]}", ws, {"header": header(ns, FEET[key]), "wrench": {
+                    "force": dict(zip("xyz", values[:3])), "torque": dict(zip("xyz", values[3:]))}},
+                    log_time=ns, publish_time=ns)
+        writer.finish()
+    return path
+
+
+@pytest.mark.parametrize("tf_base", [False, True], ids=["odom", "tf"])
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3", "mcap"])
+def test_bags_base_and_wrench_topics_equal_the_mcap(tmp_path, kind, tf_base):
+    pytest.importorskip("rosbags")
+    robot = DATA / "solo12.urdf"
+    model = load_robot(robot).with_floating_base()
+    bag = write_bag(tmp_path / ("walk.bag" if kind == "ros1" else "walk"), model, kind=kind, tf_base=tf_base)
+    mcap = write_equivalent_mcap(tmp_path / "walk.mcap", model, tf_base=tf_base)
+    base = ["--base-frame", "base_link", "--world-frame", "odom"] if tf_base else ["--base-topic", "/odom"]
+    args = ["--floating-base", *base, "--wrench-topic", f"/ft/{FEET[0]}", "--wrench-topic-exerted",
+            f"/ft/{FEET[1]}", "-q", "--topic", "/joint_states"]
+    outputs = {}
+    for name, source in (("mcap", mcap), ("bag", bag)):
+        out = tmp_path / f"{name}.csv"
+        result = cli("torques", robot, source, "-o", out, *args)
+        assert result.exit_code == 0, result.stderr
+        outputs[name] = out.read_text()
+    assert outputs["bag"] == outputs["mcap"]  # the same numbers, through the same matching code
+    header = outputs["bag"].splitlines()[0].split(",")
+    assert "base/force/z" in header and len(outputs["bag"].splitlines()) == 1 + 101  # header, 0 … 1 s at 100 Hz
+
+
+def test_bag_wrench_topic_errors_are_one_clear_line(tmp_path):
+    pytest.importorskip("rosbags")
+    robot = DATA / "solo12.urdf"
+    model = load_robot(robot).with_floating_base()
+    bag = write_bag(tmp_path / "walk.bag", model, kind="ros1", seconds=0.2)
+    out = tmp_path / "o.csv"
+    for args, expected in ((["--base-topic", "/nope"], "topic /nope: no such topic"),
+                           (["--base-topic", "/odom", "--wrench-topic", "/joint_states"],
+                            "topic /joint_states: carries sensor_msgs/msg/JointState")):
+        result = cli("torques", robot, bag, "-o", out, "--floating-base", *args)
+        assert result.exit_code == 3 and expected in result.stderr and len(result.stderr.strip().splitlines()) == 1, \
+            result.stderr
     assert not out.exists()

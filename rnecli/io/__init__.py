@@ -94,12 +94,16 @@ def read_trajectory_chunks(path, *, require_time: bool = True, joint_names=None,
     if kind in (".db3", ".bag", ROSBAG2):
         from .rosbag import read_bag_chunks
 
-        asked = [key for key in AUXILIARY_OPTIONS[:4] if options.get(key)]
-        if asked:  # the base and load topics are read from MCAP files (rnecli.io.mcap.auxiliary) only
-            raise InputError(str(path), None, f"{asked[0].replace('_', '-')}: base and wrench topics are read "
-                             "from .mcap trajectories only (convert the bag: `ros2 bag convert` or `mcap convert`)")
-        options = {key: value for key, value in options.items() if key not in AUXILIARY_OPTIONS}
-        return read_bag_chunks(path, joint_names=joint_names, hold=hold, **options)
+        auxiliary = {key: options.pop(key) for key in AUXILIARY_OPTIONS if key in options}
+        chunks = read_bag_chunks(path, joint_names=joint_names, hold=hold, **options)
+        if any(auxiliary.get(key) for key in AUXILIARY_OPTIONS[:4]):
+            # The base and load topics as from MCAP (rnecli.io.mcap.auxiliary), on the bag's message log.
+            from .mcap.auxiliary import attach_topics
+            from .rosbag import open_bag
+
+            return attach_topics(chunks, path, open_log=lambda: open_bag(path, salvage=bool(options.get("salvage"))),
+                                 **auxiliary)
+        return chunks
     if kind == ".mcap":
         from .mcap import read_mcap_chunks
         # A floating base and measured loads from other topics (rnecli.io.mcap.auxiliary), if asked.

@@ -140,6 +140,20 @@ class _RosbagsLog:
                                        frame_id=message.header.frame_id)[0].tobytes()
         return self._typestore.serialize_cdr(message, connection.msgtype)
 
+    def message_decoder(self, channel_id: int):
+        """bytes → message for one channel's CDR bytes as :meth:`batches` gives them, through rosbags'
+        type store (a floating base's Odometry, /tf, WrenchStamped loads: rnecli.io.mcap.auxiliary).
+        Why not the schema's text: a sqlite3 bag before Iron stores no message definitions, and a
+        ROS 1 message comes as the CDR of its ROS 1 type (header with seq), which the store knows."""
+        connection = self._connections[channel_id]
+        if self.kind == "ros1":
+            if self._typestore is None:
+                self._typestore = _typestore_for(self._connections.values())
+            store: Any = self._typestore
+        else:
+            store = _ros2_typestore(self._connections.values())
+        return lambda data: store.deserialize_cdr(bytes(data), connection.msgtype)
+
     def raw_messages(self, channel_ids) -> Iterator[tuple[int, int, bytes]]:
         """(channel id, log time ns, CDR bytes) in log-time order."""
         ids = {v.id: k for k, v in self._connections.items()}  # rosbags' connection id → ours
@@ -412,6 +426,28 @@ def _typestore_for(connections):
         try:
             types.update(get_types_from_msg(text, connection.msgtype))
         except Exception:  # noqa: BLE001 - a definition rosbags cannot parse: the store's own is used
+            continue
+    try:
+        store.register(types)
+    except Exception:  # noqa: BLE001 - types already known (and equal) to the store
+        pass
+    return store
+
+
+def _ros2_typestore(connections):
+    """A rosbags type store of ROS 2's standard messages (the latest distribution's), with the bag's
+    own definitions where it stores them."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.LATEST)
+    types: dict = {}
+    for connection in connections:
+        text = getattr(connection.msgdef, "data", connection.msgdef)
+        if not (isinstance(text, str) and text.strip()) or connection.msgtype in store.types:
+            continue
+        try:
+            types.update(get_types_from_msg(text, connection.msgtype))
+        except Exception:  # noqa: BLE001 - a definition rosbags cannot parse: the type stays unknown
             continue
     try:
         store.register(types)

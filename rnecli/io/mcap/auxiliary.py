@@ -21,6 +21,12 @@ before the first or after the last message of a topic, or between two messages f
 
 Streaming: each topic is read alongside the joint chunks, and only the messages around the current
 chunk are held, so memory does not grow with the file.
+
+ROS bags (rosbag2 folders, ``.db3``, ROS 1 ``.bag``): the same matching, on the bag's message log
+(:func:`rnecli.io.rosbag.open_bag`, the :class:`McapSource` interface); ``open_log`` opens one per
+topic (each is read at its own pace). A log that decodes its own messages (``message_decoder``:
+rosbags' type stores, for sqlite3 bags without message definitions and ROS 1 types) does so; an
+MCAP file's are decoded from its ``ros2msg`` schemas.
 """
 
 from __future__ import annotations
@@ -55,12 +61,31 @@ def _wrench(message, log_time):
     return _stamp(message.header, log_time), message.header.frame_id, [f.x, f.y, f.z, n.x, n.y, n.z]
 
 
+def _ros2_name(name: str) -> str:
+    """A message type's ROS 2 name: ROS 1 logs name them without ``msg/`` (``nav_msgs/Odometry``)."""
+    parts = name.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
+
+
+def _message_decoder(source, channel, factory):
+    """bytes → message for one channel: the log's own decoder when it has one (a bag read through
+    rosbags), else mcap-ros2-support's from the channel's ``ros2msg`` schema."""
+    own = getattr(source, "message_decoder", None)
+    if own is not None:
+        return own(channel.id)
+    return factory.decoder_for("cdr", source.schemas.get(channel.schema_id))
+
+
+def _open_mcap(path: str):
+    return lambda: McapSource(path)
+
+
 class _Topic:
     """One topic's messages as a time series, read on demand, holding only what is still needed."""
 
-    def __init__(self, path: str, topic: str, expected: str, decode: Callable):
+    def __init__(self, path: str, topic: str, expected: str, decode: Callable, open_log: Callable | None = None):
         self.path, self.topic = path, topic
-        self.source = McapSource(path)
+        self.source = (open_log or _open_mcap(path))()
         channels = [c for c in self.source.channels.values() if c.topic == topic]
         if not channels:
             topics = sorted({c.topic for c in self.source.channels.values()})
@@ -71,11 +96,11 @@ class _Topic:
         factory = DecoderFactory()
         for channel in channels:
             schema = self.source.schemas.get(channel.schema_id) if channel.schema_id else None
-            if schema is None or schema.name != expected or channel.message_encoding != "cdr":
+            if schema is None or _ros2_name(schema.name) != expected or channel.message_encoding != "cdr":
                 name = schema.name if schema is not None else "no schema"
                 raise InputError(path, f"topic {topic}", f"carries {name} ({channel.message_encoding} encoding), "
                                  f"expected {expected} (CDR)")
-            self.decoders[channel.id] = factory.decoder_for("cdr", schema)
+            self.decoders[channel.id] = _message_decoder(self.source, channel, factory)
         self.decode = decode
         self.batches = self.source.batches(list(self.decoders))
         self.times = np.zeros(0, np.int64)
@@ -166,10 +191,10 @@ class _TfTree:
     the chain of edges from ``base_frame`` up to ``world_frame`` (default: the topmost frame above it),
     composed."""
 
-    def __init__(self, path: str, base_frame: str, world_frame: str | None):
+    def __init__(self, path: str, base_frame: str, world_frame: str | None, open_log: Callable | None = None):
         self.path, self.base_frame, self.world_frame = path, base_frame, world_frame
         self.topic = "/tf"
-        self.source = McapSource(path)
+        self.source = (open_log or _open_mcap(path))()
         from mcap_ros2.decoder import DecoderFactory
 
         factory = DecoderFactory()
@@ -179,9 +204,9 @@ class _TfTree:
             if channel.topic not in ("/tf", "/tf_static"):
                 continue
             schema = self.source.schemas.get(channel.schema_id) if channel.schema_id else None
-            if schema is None or schema.name != TF_MESSAGE or channel.message_encoding != "cdr":
+            if schema is None or _ros2_name(schema.name) != TF_MESSAGE or channel.message_encoding != "cdr":
                 raise InputError(path, f"topic {channel.topic}", f"expected {TF_MESSAGE} (CDR)")
-            self.decoders[channel.id] = factory.decoder_for("cdr", schema)
+            self.decoders[channel.id] = _message_decoder(self.source, channel, factory)
             if channel.topic == "/tf_static":
                 self.static.add(channel.id)
         if not self.decoders:
@@ -288,17 +313,19 @@ class AuxiliaryStats:
 def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None = None,
                   wrench_topics: Sequence[str] = (), exerted_topics: Sequence[str] = (),
                   tolerance: float = SYNC_TOLERANCE, stats: AuxiliaryStats | None = None,
-                  base_frame: str | None = None, world_frame: str | None = None) -> Iterator[Trajectory]:
-    """The joint chunks of an MCAP file with the base motion of ``base_topic`` (Odometry) and the loads
-    of the WrenchStamped ``wrench_topics`` (negated: sensor convention) and ``exerted_topics`` (as
-    they are) interpolated at their stamps (``time_ns``); see the module docstring."""
+                  base_frame: str | None = None, world_frame: str | None = None,
+                  open_log: Callable | None = None) -> Iterator[Trajectory]:
+    """The joint chunks of an MCAP file (or a bag: ``open_log()`` opens its message log, once per
+    topic) with the base motion of ``base_topic`` (Odometry) and the loads of the WrenchStamped
+    ``wrench_topics`` (negated: sensor convention) and ``exerted_topics`` (as they are) interpolated
+    at their stamps (``time_ns``); see the module docstring."""
     path = str(path)
     stats = stats if stats is not None else AuxiliaryStats()
     tolerance_ns = int(round(tolerance * 1e9))
-    base = _Topic(path, base_topic, ODOMETRY, _odometry) if base_topic else None
-    tf = _TfTree(path, base_frame, world_frame) if base_frame and not base_topic else None
-    loads = [(_Topic(path, topic, WRENCH_STAMPED, _wrench), -1.0) for topic in wrench_topics]
-    loads += [(_Topic(path, topic, WRENCH_STAMPED, _wrench), 1.0) for topic in exerted_topics]
+    base = _Topic(path, base_topic, ODOMETRY, _odometry, open_log) if base_topic else None
+    tf = _TfTree(path, base_frame, world_frame, open_log) if base_frame and not base_topic else None
+    loads = [(_Topic(path, topic, WRENCH_STAMPED, _wrench, open_log), -1.0) for topic in wrench_topics]
+    loads += [(_Topic(path, topic, WRENCH_STAMPED, _wrench, open_log), 1.0) for topic in exerted_topics]
     topics = ([base] if base is not None else []) + [t for t, _ in loads]
     for chunk in chunks:
         if chunk.time_ns is None or chunk.n_samples == 0:
