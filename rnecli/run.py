@@ -133,7 +133,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     to the format's writer/reader. ``tf``: an MCAP output also gets the robot's link poses on
     ``/tf`` (at most ``tf_max_rate`` per s), ``/tf_static`` and ``/robot_description``
     (:mod:`rnecli.transforms`); None = for URDF robots; ``tf_world_frame``: a floating base's parent
-    frame on ``/tf`` (default: the URDF floating joint's world link, else ``world``). Raises
+    frame on ``/tf`` (default: the frame of the input's base topic, else the URDF floating joint's
+    world link, else ``world``). Raises
     :class:`InputError` on bad input; nothing is left at ``output_path`` then. ``output_path=None``:
     a check-only run, nothing is written (the observers, e.g. a report, still see every chunk).
     ``record``: more provenance (:class:`RunInfo` fields such as ``margins`` and ``argv``) for the
@@ -184,7 +185,10 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     writer_options = dict(writer_options or {})
     tf = writer_options.pop("tf", tf)
     tf_max_rate = writer_options.pop("tf_max_rate", tf_max_rate)
-    tf_world_frame = writer_options.pop("tf_world_frame", tf_world_frame)
+    # The base's parent on /tf: --world-frame, else the frame the input's base pose is in (MCAP/bag topics).
+    found_world = first.metadata.get("world_frame")
+    tf_world_frame = writer_options.pop("tf_world_frame", tf_world_frame) or (
+        found_world if found_world not in model.frames else None)
     # /tf: the link tree from the robot's root; a floating base's pose in the world before it.
     tree = output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate, world_frame=tf_world_frame)
     sampler = TfSampler(tree) if tree is not None else None

@@ -21,8 +21,9 @@ unit quaternions (x, y, z, w); times as the trajectory's (s), ``/tf`` at most ``
 A floating base (``model.floating``) adds one moving transform before the joints': the base link's
 pose in the world frame, from the trajectory's ``base/position`` and ``base/orientation`` (the pose
 of the base axes in gravity's frame, the same numbers), so that a viewer shows the robot moving
-through space. The world frame is named ``world_frame`` (``--world-frame``), else the parent link of
-the URDF's own ``floating`` joint (a viewer then finds that link too), else :data:`WORLD_FRAME`.
+through space. The world frame is named ``world_frame`` (``--world-frame``, or the frame the input's
+base topic gives the pose in, see :func:`rnecli.run.run_torques`), else the parent link of the
+URDF's own ``floating`` joint (a viewer then finds that link too), else :data:`WORLD_FRAME`.
 """
 
 from __future__ import annotations

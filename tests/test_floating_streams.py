@@ -464,6 +464,13 @@ def test_bags_base_and_wrench_topics_equal_the_mcap(tmp_path, kind, tf_base):
         assert result.exit_code == 0, result.stderr
         outputs[name] = out.read_text()
     assert outputs["bag"] == outputs["mcap"]  # the same numbers, through the same matching code
+    # An MCAP result of the bag: /tf names the input's world frame (odometry's header.frame_id, or the
+    # top of the /tf chain: odom) as the base's parent; its pose is the base's.
+    result = cli("torques", robot, bag, "-o", tmp_path / "bag.mcap", *[a for a in args if a != "odom"
+                                                                      and a != "--world-frame"])
+    assert result.exit_code == 0, result.stderr
+    first = decoded(tmp_path / "bag.mcap", ["/tf"])["/tf"][0][1].transforms[0]
+    assert (first.header.frame_id, first.child_frame_id) == ("odom", "base_link")
     header = outputs["bag"].splitlines()[0].split(",")
     assert "base/force/z" in header and len(outputs["bag"].splitlines()) == 1 + 101  # header, 0 … 1 s at 100 Hz
 

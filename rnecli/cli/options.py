@@ -1060,19 +1060,20 @@ def floating_base_options() -> Decorator:
                           "momentum/linear/x|y|z (kg·m/s) and momentum/angular/x|y|z (kg·m²/s, about the CoM), "
                           "world frame."),
         click.option("--base-topic", metavar="TOPIC",
-                     help="MCAP input with --floating-base: the base's motion from this nav_msgs/msg/Odometry "
+                     help="MCAP or bag input with --floating-base: the base's motion from this nav_msgs/msg/Odometry "
                           "topic (pose of child_frame_id in header.frame_id = the world; twist in the child "
                           "frame), interpolated at the joint samples' stamps."),
         click.option("--base-frame", metavar="FRAME",
-                     help="MCAP input with --floating-base: the base's pose is that of FRAME in the /tf "
+                     help="MCAP or bag input with --floating-base: the base's pose is that of FRAME in the /tf "
                           "(and /tf_static) transforms, chains of transforms composed; its rates are derived."),
         click.option("--world-frame", metavar="FRAME",
                      help="With --base-frame: the fixed frame the base's pose is taken in [default: the topmost "
                           "frame above the base]. In an .mcap output with a floating base: the parent frame of "
                           "the base's /tf transform (the base's pose in the world; Foxglove's fixed frame) "
-                          "[default: the URDF floating joint's parent link, else 'world']."),
+                          "[default: the frame of the input's --base-topic or --base-frame pose, else the URDF "
+                          "floating joint's parent link, else 'world']."),
         click.option("--wrench-topic", "wrench_topics", multiple=True, metavar="TOPIC",
-                     help="MCAP input: a geometry_msgs/msg/WrenchStamped force/torque sensor topic; "
+                     help="MCAP or bag input: a geometry_msgs/msg/WrenchStamped force/torque sensor topic; "
                           "header.frame_id names a link or fixed frame of the model. A sensor publishes the "
                           "wrench the environment applies to it (ROS convention), the opposite of --wrench: "
                           "it is negated. Repeatable; interpolated at the joint samples' stamps."),
@@ -1081,7 +1082,7 @@ def floating_base_options() -> Decorator:
                           "environment (the --wrench convention): not negated. Repeatable."),
         click.option("--sync-tolerance", type=click.FloatRange(min=0), default=defaults.SYNC_TOLERANCE,
                      show_default=True, metavar="SECONDS",
-                     help="MCAP base/wrench topics: a joint sample between two messages further apart than "
+                     help="MCAP/bag base and wrench topics: a joint sample between two messages further apart than "
                           "this, or outside a topic's time range, is dropped (and counted in a warning)."),
     )
 

@@ -106,6 +106,7 @@ class _Topic:
         self.times = np.zeros(0, np.int64)
         self.values = np.zeros((0, 0))
         self.frame: str | None = None  # the child frame (odometry) or header.frame_id (wrench) of the first message
+        self.parent_frame: str | None = None  # odometry: header.frame_id of the first message (the world)
         self.exhausted = False
 
     def _pull(self) -> None:
@@ -120,6 +121,7 @@ class _Topic:
             stamp, frame, row = self.decode(message, int(batch.log_time[k]))
             if self.frame is None:
                 self.frame = frame
+                self.parent_frame = getattr(getattr(message, "header", None), "frame_id", None)
             elif frame != self.frame:
                 raise InputError(self.path, f"topic {self.topic}", f"changes frame from '{self.frame}' to '{frame}'")
             stamps.append(stamp)
@@ -216,6 +218,7 @@ class _TfTree:
         self.edges: dict[str, list] = {}  # child → [times (N,), values (N, 7): translation, quaternion]
         self.constant: set = set()  # edges from /tf_static
         self.exhausted = False
+        self.found_world: str | None = None
 
     def _pull(self) -> None:
         batch = next(self.batches, None)
@@ -277,6 +280,7 @@ class _TfTree:
         from ...rotations import multiply, rotate
 
         chain = self.covering(int(at[-1]))
+        self.found_world = self.parent[chain[-1]]  # the frame the pose is in (named in an MCAP result's /tf)
         position, orientation = np.zeros((at.size, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (at.size, 1))
         usable = np.ones(at.size, bool)
         for child in chain:  # base first: pose_in_parent ∘ (what is composed so far)
@@ -374,6 +378,11 @@ def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None 
             chunk_loads[frame] = chunk_loads[frame] + value if frame in chunk_loads else value
             sources[frame] = f"topic {topic.topic} (header.frame_id '{frame}')"
         metadata = dict(chunk.metadata, load_sources=sources, auxiliary_stats=stats)
+        # The world frame of the base's pose (odometry's header.frame_id, or the top of the /tf chain):
+        # an MCAP result's /tf names it as the base's parent unless --world-frame says otherwise.
+        world = tf.found_world if tf is not None else (base.parent_frame if base is not None else None)
+        if world:
+            metadata["world_frame"] = world
         if "quaternion_deviation" in changes:  # |‖q‖ − 1| normalised away: warned about after the run
             metadata["quaternion_deviation"] = changes.pop("quaternion_deviation")
         out = chunk.replace(loads=chunk_loads, metadata=metadata, **changes)
