@@ -171,7 +171,8 @@ class LinkTree:
             return values
         if base_position is None or base_orientation is None:
             raise ValueError("LinkTree.moving_values: a floating base needs base_position and base_orientation")
-        # The base's pose is the trajectory's own numbers (unit quaternions, as the reader normalised them).
+        # (3.77): the base's pose is the trajectory's own numbers (unit quaternions, as the reader
+        # normalised them), not recomputed from a rotation matrix, so it is the input's to the last bit.
         base = np.concatenate([np.asarray(base_position, float), np.asarray(base_orientation, float)], axis=-1)
         return np.concatenate([base[:, None, :], values], axis=1)
 
