@@ -148,7 +148,7 @@ def check_floating_input(model: RobotModel, chunk: Trajectory) -> None:
     """A floating base needs its pose in the input; a load column must name a link of the model."""
     if model.floating and (chunk.base_orientation is None or chunk.base_position is None):
         raise InputError(chunk.source, "base", "the robot has a floating base: expected its pose, columns "
-                         "base/position/x|y|z and base/orientation/x|y|z|w (MCAP: --base-topic or --base-frame)")
+                         "base/position/x|y|z and base/orientation/x|y|z|w (MCAP, bags: --base-topic or --base-frame)")
     sources = chunk.metadata.get("load_sources", {})
     for link in chunk.loads:
         if link not in model.frames:
