@@ -17,6 +17,7 @@ from typing import Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
+from .chunking import chunk_rows as automatic_chunk_rows
 from .defaults import TF_MAX_RATE
 from .errors import InputError
 from .io import open_result_writer, read_trajectory_chunks
@@ -123,7 +124,7 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 writer_options: dict | None = None, read_options: dict | None = None,
                 tf: bool | None = None, tf_max_rate: float = TF_MAX_RATE,
                 record: dict | None = None, window=None,
-                extra_columns: Sequence["ExtraColumns"] = ()) -> RunSummary:
+                extra_columns: Sequence["ExtraColumns"] = (), tf_world_frame: str | None = None) -> RunSummary:
     """Compute torques for a trajectory file and write them to ``output_path`` (``-`` = stdout CSV).
 
     ``chunks``: trajectory chunks to use instead of reading ``trajectory_path`` (e.g. a retimed path;
@@ -131,10 +132,13 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     ``observers`` see every result chunk, then the summary. ``writer_options``/``read_options`` go
     to the format's writer/reader. ``tf``: an MCAP output also gets the robot's link poses on
     ``/tf`` (at most ``tf_max_rate`` per s), ``/tf_static`` and ``/robot_description``
-    (:mod:`rnecli.transforms`); None = for URDF robots. Raises :class:`InputError` on bad input;
-    nothing is left at ``output_path`` then. ``output_path=None``: a check-only run, nothing is
-    written (the observers, e.g. a report, still see every chunk). ``record``: more provenance
-    (:class:`RunInfo` fields such as ``margins`` and ``argv``) for the metadata. ``window``: a
+    (:mod:`rnecli.transforms`); None = for URDF robots; ``tf_world_frame``: a floating base's parent
+    frame on ``/tf`` (default: the frame of the input's base topic, else the URDF floating joint's
+    world link, else ``world``). Raises
+    :class:`InputError` on bad input; nothing is left at ``output_path`` then. ``output_path=None``:
+    a check-only run, nothing is written (the observers, e.g. a report, still see every chunk).
+    ``record``: more provenance (:class:`RunInfo` fields such as ``margins`` and ``argv``) for the
+    metadata. ``window``: a
     :class:`~rnecli.window.SampleWindow` (time window and decimation), applied to the samples as
     read, before derivatives.
     """
@@ -151,9 +155,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
         start_workers(options.threads)
     model = model or load_robot(robot_path, params)
     if chunks is None:
+        read_options = dict(read_options or {})
+        if read_options.get("chunk_rows") is None:  # the default: scaled to the run's width (memory)
+            read_options["chunk_rows"] = default_chunk_rows(model, options, read_options)
         # Only the model's joints are read: other columns of the file are ignored unparsed.
         chunks = read_trajectory_chunks(trajectory_path, joint_names=model.independent_names,
-                                        hold=tuple(options.default_position), **(read_options or {}))
+                                        hold=tuple(options.default_position), **read_options)
     if window is not None and window.selects:
         chunks = window.apply(chunks, source=trajectory_path)
     chunks = iter(chunks)
@@ -178,9 +185,12 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     writer_options = dict(writer_options or {})
     tf = writer_options.pop("tf", tf)
     tf_max_rate = writer_options.pop("tf_max_rate", tf_max_rate)
-    # /tf follows the joints from the robot's root; a floating base's own pose is not on /tf yet, so a
-    # floating-base run writes none rather than a robot pinned to the origin.
-    tree = None if model.floating else output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate)
+    # The base's parent on /tf: --world-frame, else the frame the input's base pose is in (MCAP/bag topics).
+    found_world = first.metadata.get("world_frame")
+    tf_world_frame = writer_options.pop("tf_world_frame", tf_world_frame) or (
+        found_world if found_world not in model.frames else None)
+    # /tf: the link tree from the robot's root; a floating base's pose in the world before it.
+    tree = output_tree(model, robot_path, output_path, tf, max_rate=tf_max_rate, world_frame=tf_world_frame)
     sampler = TfSampler(tree) if tree is not None else None
     # The result and its sidecar are committed together (into the caller's transaction, if any).
     transaction = OutputTransaction()
@@ -221,7 +231,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 mapping.update(columns.compute(model, chunk, options))
             deviation = max(deviation, chunk.trajectory.metadata.get("quaternion_deviation", 0.0))
             if sampler is not None:  # the link poses of the samples that get a /tf message
-                mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position)
+                mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position,
+                                               chunk.trajectory.base_position, chunk.trajectory.base_orientation)
             writer.write(mapping)
             peak.update(np.abs(chunk.result.tau), chunk.trajectory.time)
             samples += chunk.trajectory.n_samples
@@ -404,3 +415,12 @@ def run_retime(robot_path, path_file, output_path, options: TorqueOptions = Torq
             writer.write(mapping)
         write_metadata_sidecar(output_path, info)
     return RetimeRun(output=str(output_path), result=result, info=info, model=model, options=options)
+
+
+def default_chunk_rows(model: RobotModel, options: TorqueOptions, read_options: dict | None = None) -> int:
+    """Samples per chunk when none is asked (:func:`rnecli.chunking.chunk_rows`): fewer for wide runs
+    (many bodies, a floating base, joint reaction wrenches, load topics) so that a chunk's memory stays
+    within :data:`rnecli.defaults.CHUNK_BYTES`."""
+    read_options = read_options or {}
+    loads = len(read_options.get("wrench_topics") or ()) + len(read_options.get("exerted_topics") or ())
+    return automatic_chunk_rows(model, wrenches=options.wrenches, loads=loads)

@@ -21,6 +21,12 @@ before the first or after the last message of a topic, or between two messages f
 
 Streaming: each topic is read alongside the joint chunks, and only the messages around the current
 chunk are held, so memory does not grow with the file.
+
+ROS bags (rosbag2 folders, ``.db3``, ROS 1 ``.bag``): the same matching, on the bag's message log
+(:func:`rnecli.io.rosbag.open_bag`, the :class:`McapSource` interface); ``open_log`` opens one per
+topic (each is read at its own pace). A log that decodes its own messages (``message_decoder``:
+rosbags' type stores, for sqlite3 bags without message definitions and ROS 1 types) does so; an
+MCAP file's are decoded from its ``ros2msg`` schemas.
 """
 
 from __future__ import annotations
@@ -55,12 +61,31 @@ def _wrench(message, log_time):
     return _stamp(message.header, log_time), message.header.frame_id, [f.x, f.y, f.z, n.x, n.y, n.z]
 
 
+def _ros2_name(name: str) -> str:
+    """A message type's ROS 2 name: ROS 1 logs name them without ``msg/`` (``nav_msgs/Odometry``)."""
+    parts = name.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
+
+
+def _message_decoder(source, channel, factory):
+    """bytes → message for one channel: the log's own decoder when it has one (a bag read through
+    rosbags), else mcap-ros2-support's from the channel's ``ros2msg`` schema."""
+    own = getattr(source, "message_decoder", None)
+    if own is not None:
+        return own(channel.id)
+    return factory.decoder_for("cdr", source.schemas.get(channel.schema_id))
+
+
+def _open_mcap(path: str):
+    return lambda: McapSource(path)
+
+
 class _Topic:
     """One topic's messages as a time series, read on demand, holding only what is still needed."""
 
-    def __init__(self, path: str, topic: str, expected: str, decode: Callable):
+    def __init__(self, path: str, topic: str, expected: str, decode: Callable, open_log: Callable | None = None):
         self.path, self.topic = path, topic
-        self.source = McapSource(path)
+        self.source = (open_log or _open_mcap(path))()
         channels = [c for c in self.source.channels.values() if c.topic == topic]
         if not channels:
             topics = sorted({c.topic for c in self.source.channels.values()})
@@ -71,16 +96,17 @@ class _Topic:
         factory = DecoderFactory()
         for channel in channels:
             schema = self.source.schemas.get(channel.schema_id) if channel.schema_id else None
-            if schema is None or schema.name != expected or channel.message_encoding != "cdr":
+            if schema is None or _ros2_name(schema.name) != expected or channel.message_encoding != "cdr":
                 name = schema.name if schema is not None else "no schema"
                 raise InputError(path, f"topic {topic}", f"carries {name} ({channel.message_encoding} encoding), "
                                  f"expected {expected} (CDR)")
-            self.decoders[channel.id] = factory.decoder_for("cdr", schema)
+            self.decoders[channel.id] = _message_decoder(self.source, channel, factory)
         self.decode = decode
         self.batches = self.source.batches(list(self.decoders))
         self.times = np.zeros(0, np.int64)
         self.values = np.zeros((0, 0))
         self.frame: str | None = None  # the child frame (odometry) or header.frame_id (wrench) of the first message
+        self.parent_frame: str | None = None  # odometry: header.frame_id of the first message (the world)
         self.exhausted = False
 
     def _pull(self) -> None:
@@ -95,6 +121,7 @@ class _Topic:
             stamp, frame, row = self.decode(message, int(batch.log_time[k]))
             if self.frame is None:
                 self.frame = frame
+                self.parent_frame = getattr(getattr(message, "header", None), "frame_id", None)
             elif frame != self.frame:
                 raise InputError(self.path, f"topic {self.topic}", f"changes frame from '{self.frame}' to '{frame}'")
             stamps.append(stamp)
@@ -166,10 +193,10 @@ class _TfTree:
     the chain of edges from ``base_frame`` up to ``world_frame`` (default: the topmost frame above it),
     composed."""
 
-    def __init__(self, path: str, base_frame: str, world_frame: str | None):
+    def __init__(self, path: str, base_frame: str, world_frame: str | None, open_log: Callable | None = None):
         self.path, self.base_frame, self.world_frame = path, base_frame, world_frame
         self.topic = "/tf"
-        self.source = McapSource(path)
+        self.source = (open_log or _open_mcap(path))()
         from mcap_ros2.decoder import DecoderFactory
 
         factory = DecoderFactory()
@@ -179,9 +206,9 @@ class _TfTree:
             if channel.topic not in ("/tf", "/tf_static"):
                 continue
             schema = self.source.schemas.get(channel.schema_id) if channel.schema_id else None
-            if schema is None or schema.name != TF_MESSAGE or channel.message_encoding != "cdr":
+            if schema is None or _ros2_name(schema.name) != TF_MESSAGE or channel.message_encoding != "cdr":
                 raise InputError(path, f"topic {channel.topic}", f"expected {TF_MESSAGE} (CDR)")
-            self.decoders[channel.id] = factory.decoder_for("cdr", schema)
+            self.decoders[channel.id] = _message_decoder(self.source, channel, factory)
             if channel.topic == "/tf_static":
                 self.static.add(channel.id)
         if not self.decoders:
@@ -191,6 +218,7 @@ class _TfTree:
         self.edges: dict[str, list] = {}  # child → [times (N,), values (N, 7): translation, quaternion]
         self.constant: set = set()  # edges from /tf_static
         self.exhausted = False
+        self.found_world: str | None = None
 
     def _pull(self) -> None:
         batch = next(self.batches, None)
@@ -252,6 +280,7 @@ class _TfTree:
         from ...rotations import multiply, rotate
 
         chain = self.covering(int(at[-1]))
+        self.found_world = self.parent[chain[-1]]  # the frame the pose is in (named in an MCAP result's /tf)
         position, orientation = np.zeros((at.size, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (at.size, 1))
         usable = np.ones(at.size, bool)
         for child in chain:  # base first: pose_in_parent ∘ (what is composed so far)
@@ -288,17 +317,19 @@ class AuxiliaryStats:
 def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None = None,
                   wrench_topics: Sequence[str] = (), exerted_topics: Sequence[str] = (),
                   tolerance: float = SYNC_TOLERANCE, stats: AuxiliaryStats | None = None,
-                  base_frame: str | None = None, world_frame: str | None = None) -> Iterator[Trajectory]:
-    """The joint chunks of an MCAP file with the base motion of ``base_topic`` (Odometry) and the loads
-    of the WrenchStamped ``wrench_topics`` (negated: sensor convention) and ``exerted_topics`` (as
-    they are) interpolated at their stamps (``time_ns``); see the module docstring."""
+                  base_frame: str | None = None, world_frame: str | None = None,
+                  open_log: Callable | None = None) -> Iterator[Trajectory]:
+    """The joint chunks of an MCAP file (or a bag: ``open_log()`` opens its message log, once per
+    topic) with the base motion of ``base_topic`` (Odometry) and the loads of the WrenchStamped
+    ``wrench_topics`` (negated: sensor convention) and ``exerted_topics`` (as they are) interpolated
+    at their stamps (``time_ns``); see the module docstring."""
     path = str(path)
     stats = stats if stats is not None else AuxiliaryStats()
     tolerance_ns = int(round(tolerance * 1e9))
-    base = _Topic(path, base_topic, ODOMETRY, _odometry) if base_topic else None
-    tf = _TfTree(path, base_frame, world_frame) if base_frame and not base_topic else None
-    loads = [(_Topic(path, topic, WRENCH_STAMPED, _wrench), -1.0) for topic in wrench_topics]
-    loads += [(_Topic(path, topic, WRENCH_STAMPED, _wrench), 1.0) for topic in exerted_topics]
+    base = _Topic(path, base_topic, ODOMETRY, _odometry, open_log) if base_topic else None
+    tf = _TfTree(path, base_frame, world_frame, open_log) if base_frame and not base_topic else None
+    loads = [(_Topic(path, topic, WRENCH_STAMPED, _wrench, open_log), -1.0) for topic in wrench_topics]
+    loads += [(_Topic(path, topic, WRENCH_STAMPED, _wrench, open_log), 1.0) for topic in exerted_topics]
     topics = ([base] if base is not None else []) + [t for t, _ in loads]
     for chunk in chunks:
         if chunk.time_ns is None or chunk.n_samples == 0:
@@ -347,6 +378,11 @@ def attach_topics(chunks: Iterable[Trajectory], path, *, base_topic: str | None 
             chunk_loads[frame] = chunk_loads[frame] + value if frame in chunk_loads else value
             sources[frame] = f"topic {topic.topic} (header.frame_id '{frame}')"
         metadata = dict(chunk.metadata, load_sources=sources, auxiliary_stats=stats)
+        # The world frame of the base's pose (odometry's header.frame_id, or the top of the /tf chain):
+        # an MCAP result's /tf names it as the base's parent unless --world-frame says otherwise.
+        world = tf.found_world if tf is not None else (base.parent_frame if base is not None else None)
+        if world:
+            metadata["world_frame"] = world
         if "quaternion_deviation" in changes:  # |‖q‖ − 1| normalised away: warned about after the run
             metadata["quaternion_deviation"] = changes.pop("quaternion_deviation")
         out = chunk.replace(loads=chunk_loads, metadata=metadata, **changes)
