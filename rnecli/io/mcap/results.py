@@ -93,7 +93,7 @@ class McapResultWriter:
         self._file: McapFileWriter | None = None
         self._channels: dict[ChannelKey, int] = {}  # channel ids, registered with the first chunk
         self._layout: tuple | None = None  # the CDR row layout, made with the first chunk
-        self._buffer: np.ndarray | None = None
+        self._buffers: dict[str, np.ndarray] = {}  # CDR: reused byte buffers, about one MCAP chunk each
         self.rows = 0
         self.tf = tf
         self.start_time_ns = start_time_ns
@@ -200,7 +200,8 @@ class McapResultWriter:
             self._writer.write_records(*layout_records(blocks, np.array([t0], np.int64)))
 
     def _tf_records(self, chunk, time_ns):
-        """The chunk's /tf Message records, (m, S) uint8, and the sample row each follows."""
+        """JSON: the chunk's /tf Message records and the sample row each follows (CDR lays them
+        out in :meth:`_cdr_bytes`)."""
         assert self.tf is not None
         rows, values = chunk.get("tf", (np.empty(0, np.int64), None))
         rows = np.asarray(rows, np.int64)
@@ -208,26 +209,41 @@ class McapResultWriter:
         if m == 0:
             return rows, None
         stamps = np.asarray(time_ns, np.int64)[rows]
-        if self.format == "json":
-            payloads = encode_tf_messages_json(stamps, self.tf.dynamic, values)
-            records, _, _, offsets = layout_records([(self._channels["tf"], payloads)], stamps, self.tf_messages)
-            self.tf_messages += m
-            return rows, (records, offsets)
+        payloads = encode_tf_messages_json(stamps, self.tf.dynamic, values)
+        records, _, _, offsets = layout_records([(self._channels["tf"], payloads)], stamps, self.tf_messages)
+        self.tf_messages += m
+        return rows, (records, offsets)
+
+    def _tf_template(self) -> tuple:
+        """CDR: one /tf Message record's bytes (header with zero sequence and times), and where in
+        it each transform's stamp and seven float64 go. Fixed for the whole file."""
         if self._tf_layout is None:
+            assert self.tf is not None
             template, stamp_offsets, value_offsets = tf_message_template(self.tf.dynamic)
             head = struct.pack("<BQH", OP_MESSAGE, 22 + len(template), self._channels["tf"]) + b"\0" * 20
             self._tf_layout = (np.frombuffer(head + template, np.uint8), stamp_offsets + 31, value_offsets + 31)
-        row, stamp_offsets, value_offsets = self._tf_layout
-        S = len(row)
-        out = np.empty((m, S), np.uint8)
+        return self._tf_layout
+
+    def _tf_bytes(self, first: int, stamps: np.ndarray, values) -> np.ndarray:
+        """CDR: the chunk's /tf records ``first`` … ``first + len(stamps) − 1``, (m, S_tf) uint8 in
+        a reused buffer; ``values`` (m, E, 7) their transforms."""
+        row, stamp_offsets, value_offsets = self._tf_template()
+        m, size = len(stamps), len(row)
+        out = self._reserve("tf", m * size).reshape(m, size)
         out[:] = row
         fill_tf_messages(out, stamps, values, stamp_offsets, value_offsets)
-        sequence = ((self.tf_messages + np.arange(m)) % (1 << 32)).astype("<u4")
+        sequence = ((self.tf_messages + first + np.arange(m)) % (1 << 32)).astype("<u4")
         out[:, 11:15] = sequence.view(np.uint8).reshape(m, 4)
         out[:, 15:23] = stamps.astype("<u8").view(np.uint8).reshape(m, 8)
         out[:, 23:31] = out[:, 15:23]
-        self.tf_messages += m
-        return rows, (out.reshape(-1), np.arange(m, dtype=np.int64) * S)
+        return out
+
+    def _reserve(self, name: str, size: int) -> np.ndarray:
+        """``size`` bytes of the reused buffer ``name`` (grown when too small, never shrunk)."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < size:
+            buffer = self._buffers[name] = np.empty(max(size, 1), np.uint8)
+        return buffer[:size]
 
     def _with_tf(self, main, chunk, time_ns):
         """The chunk's records with its /tf records interleaved, each right after its sample's
@@ -283,8 +299,7 @@ class McapResultWriter:
             if self.tf is not None and len(time_ns):
                 self._write_latched(int(time_ns[0]))
         if self.format == "cdr":
-            main = self._cdr_records(chunk, time_ns)
-            self._writer.write_records(*(self._with_tf(main, chunk, time_ns) if "tf" in self._channels else main))
+            self._write_cdr(chunk, time_ns)
             self.rows += len(time_ns)
             return
         joint_state, wrench = encode_joint_states_json, encode_wrench_stamped_json
@@ -354,32 +369,99 @@ class McapResultWriter:
         dtype["itemsize"] = len(row)
         return bytes(row), np.dtype(dtype), blocks
 
-    def _cdr_records(self, chunk, time_ns):
-        """Message records of a chunk, laid out directly: the row template broadcast into a reused
-        buffer, then the varying fields written through a structured view of it."""
+    def _write_cdr(self, chunk, time_ns) -> None:
+        """A chunk's messages in CDR. The record layout is sample-major (sample i's messages on
+        every channel in row order, then its /tf message if it has one) and of known sizes, so
+        every record's offset, channel and time is computed for the whole chunk first (a few int64
+        per record); the bytes themselves are laid out one MCAP chunk (~``chunk_bytes``) at a time
+        by :meth:`_cdr_bytes`, into reused buffers. Why not the whole chunk's bytes at once: for
+        131 072 samples that is ~140 MB of fresh memory per chunk, and first touching it (numpy
+        asks for transparent huge pages for large arrays; on a virtual machine the host backs
+        them on first touch) cost up to seconds, more than writing the file; a ~1 MB buffer is
+        touched once and stays in cache for the CRC and the compressor. The bytes are the same."""
         if self._layout is None:
             self._layout = self._cdr_layout(chunk)
-        row_template, dtype, blocks = self._layout
+        row_template, _, blocks = self._layout
+        time_ns = np.asarray(time_ns, np.int64)
         n, S, K = len(time_ns), len(row_template), len(blocks)
-        if self._buffer is None or self._buffer.size < n * S:
-            self._buffer = np.empty(n * S, np.uint8)  # reused from chunk to chunk (no page faults)
-        records = self._buffer[:n * S]
-        records.reshape(n, S)[:] = np.frombuffer(row_template, np.uint8)
-        rows = records.view(dtype)
-        sequence = (self.rows + np.arange(n)) % (1 << 32)
+        rows, tf_values, tf_size = np.empty(0, np.int64), None, 0
+        if "tf" in self._channels:
+            picked, tf_values = chunk.get("tf", (rows, None))
+            rows = np.asarray(picked, np.int64)  # the samples with a /tf message, increasing
+            tf_size = len(self._tf_template()[0])
+        m = len(rows)
+        index = np.arange(n + 1, dtype=np.int64)
+        tf_before = np.searchsorted(rows, index, side="left")  # /tf records before sample i's messages
+        sample_start = index * S + tf_before * tf_size  # byte offset of sample i's row; [n] = the total
+        # Record k of sample i is number i·K + k + tf_before[i] in file order; /tf record j follows
+        # its sample rows[j]'s K records.
+        main_at = ((index[:n] * K + tf_before[:n])[:, None] + np.arange(K)).reshape(-1)
+        tf_at = (rows + 1) * K + np.arange(m)
+        offsets = np.empty(n * K + m, np.int64)
+        channel = np.empty(n * K + m, np.int64)
+        log_time = np.empty(n * K + m, np.int64)
+        offsets[main_at] = (sample_start[:n, None] + np.array([b[0] for b in blocks], np.int64)).reshape(-1)
+        channel[main_at] = np.tile(np.array([b[1] for b in blocks], np.int64), n)
+        log_time[main_at] = np.repeat(time_ns, K)
+        if m:
+            offsets[tf_at] = sample_start[rows] + S
+            channel[tf_at] = self._channels["tf"]
+            log_time[tf_at] = time_ns[rows]
         sec, nanosec = split_stamp(time_ns)
+        fields = {"time": time_ns, "sec": sec, "nanosec": nanosec}
+        fields.update((name, get(chunk)) for _, _, _, values in blocks for name, get in values)
+
+        def read(start: int, stop: int) -> np.ndarray:
+            return self._cdr_bytes(start, stop, sample_start, fields, rows, tf_values)
+        self._writer.write_laid_out(int(sample_start[n]), channel, log_time, offsets, read)
+        self.tf_messages += m
+
+    def _cdr_bytes(self, start: int, stop: int, sample_start, fields, rows, tf_values) -> np.ndarray:
+        """Bytes ``[start, stop)`` of the chunk's records (see :meth:`_write_cdr`): the rows of the
+        samples they touch, the row template broadcast into a reused buffer and the varying fields
+        written through a structured view of it; with /tf, the /tf records of those samples
+        interleaved after their rows."""
+        assert self._layout is not None
+        row_template, dtype, blocks = self._layout
+        S = len(row_template)
+        i0 = int(np.searchsorted(sample_start, start, side="right")) - 1
+        i1 = int(np.searchsorted(sample_start, stop, side="left"))
+        base, count = int(sample_start[i0]), i1 - i0
+        flat = self._reserve("rows", count * S)
+        flat.reshape(count, S)[:] = np.frombuffer(row_template, np.uint8)
+        view = flat.view(dtype)
+        sequence = (self.rows + i0 + np.arange(count)) % (1 << 32)
+        time_ns = fields["time"][i0:i1]
         for _, _, k, values in blocks:
-            rows[f"seq{k}"] = sequence
-            rows[f"log{k}"] = time_ns
-            rows[f"pub{k}"] = time_ns
-            rows[f"sec{k}"] = sec
-            rows[f"nsec{k}"] = nanosec
-            for name, get in values:
-                rows[name] = get(chunk)
-        columns = np.array([b[0] for b in blocks], np.int64)
-        offsets = (np.arange(n, dtype=np.int64)[:, None] * S + columns[None, :]).reshape(-1)
-        channel = np.tile(np.array([b[1] for b in blocks], np.int64), n)
-        return records, channel, np.repeat(np.asarray(time_ns, np.int64), K), offsets
+            view[f"seq{k}"] = sequence
+            view[f"log{k}"] = time_ns
+            view[f"pub{k}"] = time_ns
+            view[f"sec{k}"] = fields["sec"][i0:i1]
+            view[f"nsec{k}"] = fields["nanosec"][i0:i1]
+            for name, _ in values:
+                view[name] = fields[name][i0:i1]
+        j0, j1 = (int(j) for j in np.searchsorted(rows, [i0, i1], side="left"))
+        if j0 == j1:
+            return flat[start - base:stop - base]
+        local = rows[j0:j1] - i0
+        tf = self._tf_bytes(j0, fields["time"][rows[j0:j1]], tf_values[j0:j1])
+        tf_size = tf.shape[1]
+        merged = self._reserve("merged", int(sample_start[i1]) - base)
+        # Segment s: the rows up to and including /tf sample local[s], then that /tf record. Runs
+        # of equal segments (a constant /tf decimation gives one or two runs) are one 2-D copy
+        # each: the loop is over changes of the decimation step, not over messages.
+        gaps = np.diff(local, prepend=-1)
+        bounds = [0, *(np.flatnonzero(np.diff(gaps)) + 1).tolist(), len(gaps)]
+        source = target = 0  # rows consumed, bytes written
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            g, runs = int(gaps[a]), b - a
+            length = g * S + tf_size
+            out = merged[target:target + runs * length].reshape(runs, length)
+            out[:, :g * S] = flat[source * S:(source + runs * g) * S].reshape(runs, g * S)
+            out[:, g * S:] = tf[a:b]
+            source, target = source + runs * g, target + runs * length
+        merged[target:] = flat[source * S:]
+        return merged[start - base:stop - base]
 
     def _copy(self):
         """Copy every schema, channel and message of ``copy_input`` in (channel ids renumbered)."""

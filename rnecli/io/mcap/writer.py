@@ -93,20 +93,30 @@ class McapFileWriter:
                       offsets: np.ndarray) -> None:
         """Messages already laid out as Message records (``records`` uint8) into chunks of about
         ``chunk_bytes``; ``offsets`` are each record's start, in order, ``channel``/``log_time`` theirs."""
+        self.write_laid_out(len(records), channel, log_time, offsets, lambda start, stop: records[start:stop])
+
+    def write_laid_out(self, size: int, channel: np.ndarray, log_time: np.ndarray, offsets: np.ndarray,
+                       read) -> None:
+        """As :meth:`write_records` for ``size`` bytes of records that are not in memory as a whole:
+        ``read(start, stop)`` gives the bytes ``[start, stop)`` (a whole chunk's, about
+        ``chunk_bytes``), used at once (it may be a buffer that the next call overwrites). Why: a
+        caller that lays records out one chunk's worth at a time keeps them in a small reused
+        buffer, hot in cache for the CRC and the compressor, instead of first writing (and
+        page-faulting in) hundreds of MB; the chunks, hence the bytes, are the same either way."""
         n = len(offsets)
         if n == 0:
             return
-        ends = np.append(offsets[1:], len(records))
+        ends = np.append(offsets[1:], size)
         cut = [0]
         # Chunk boundaries every ~chunk_bytes of records (whole records only).
-        boundaries = np.searchsorted(offsets, np.arange(self.chunk_bytes, len(records), self.chunk_bytes))
+        boundaries = np.searchsorted(offsets, np.arange(self.chunk_bytes, size, self.chunk_bytes))
         for b in np.unique(boundaries):
             if cut[-1] < b < n:
                 cut.append(int(b))
         cut.append(n)
         for a, b in zip(cut[:-1], cut[1:]):
             start, stop = int(offsets[a]), int(ends[b - 1])
-            self._chunk(records[start:stop], channel[a:b], log_time[a:b], offsets[a:b] - start)
+            self._chunk(read(start, stop), channel[a:b], log_time[a:b], offsets[a:b] - start)
 
     def _chunk(self, records: np.ndarray, channel, log_time, offsets) -> None:
         from mcap.records import ChunkIndex
