@@ -61,20 +61,32 @@ def build_input(path: Path, messages: int, rate: float = 1000.0) -> None:
         writer.finish()
 
 
-def run_ours(source: Path, output: Path) -> tuple[float, float]:
-    """(seconds, peak RSS MiB) of one `rnecli torques` process."""
+def child_env() -> dict:
+    """The environment of rnecli's processes: this checkout first on the path, and bytecode kept.
+    Why the latter: an installed rnecli has its bytecode (pip compiles it; an editable install
+    writes it on first import); with PYTHONDONTWRITEBYTECODE set, every run would compile rnecli's
+    sources again, which no user's run does."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    # click's main (not the console script's orderly os._exit), so that the RSS line below is printed.
-    code = ("import resource, sys; from rnecli.cli import main as group\nmain = group.main\n"
-            "try:\n    main()\nexcept SystemExit as e:\n    code = e.code\nelse:\n    code = 0\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(code)")
-    started = time.perf_counter()
-    result = subprocess.run([sys.executable, "-c", code, "torques", str(ROBOT), str(source), "-o", str(output), "-q"],
-                            env=env, capture_output=True, text=True)
-    elapsed = time.perf_counter() - started
-    if result.returncode != 0:
-        raise SystemExit(result.stderr)
-    return elapsed, int(result.stderr.strip().splitlines()[-1]) / 1024
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def run_ours(source: Path, output: Path) -> tuple[float, float]:
+    """(seconds, peak RSS MiB) of one `rnecli torques` process, started as the console script runs
+    (``python -m rnecli.cli``: its environment set-up and its orderly exit included); the RSS is the
+    child's own, from ``wait4``."""
+    env = child_env()
+    command = [sys.executable, "-m", "rnecli.cli", "torques", str(ROBOT), str(source), "-o", str(output), "-q"]
+    with tempfile.TemporaryFile() as errors:  # a file, not a pipe: wait4 cannot block on a full pipe
+        started = time.perf_counter()
+        process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=errors)
+        _, status, usage = os.wait4(process.pid, 0)
+        elapsed = time.perf_counter() - started
+        process.returncode = status  # reaped here, not by Popen
+        if status != 0:
+            errors.seek(0)
+            raise SystemExit(errors.read().decode() or f"rnecli exited with wait status {status}")
+    return elapsed, usage.ru_maxrss / 1024
 
 
 def run_baseline(source: Path, output: Path) -> float:
@@ -153,8 +165,13 @@ def main() -> None:
               f"(built in {time.perf_counter() - started:.1f} s)")
         # A second run, as a user's is: the robot model comes from rnecli's model cache (one `info` fills it).
         subprocess.run([sys.executable, "-m", "rnecli.cli", "info", str(ROBOT)], check=True, capture_output=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        ours = [run_ours(source, folder / "ours.mcap") for _ in range(args.repeats)]
+                       env=child_env())
+        # Interleaved with the baseline's runs (below), so that both see the same machine load.
+        ours, base = [], []
+        for _ in range(args.repeats):
+            ours.append(run_ours(source, folder / "ours.mcap"))
+            if not args.no_baseline:
+                base.append(run_baseline(source, folder / "baseline.mcap"))
         ours_time = statistics.median(t for t, _ in ours)
         peak = max(m for _, m in ours)
         print(f"rnecli torques MCAP→MCAP: median {ours_time:.3f} s over {args.repeats} "
@@ -172,7 +189,6 @@ def main() -> None:
               f"({1e6 * statistics.median(inside) / args.messages:.2f} µs/message)")
         if args.no_baseline:
             return
-        base = [run_baseline(source, folder / "baseline.mcap") for _ in range(args.repeats)]
         base_time = statistics.median(base)
         print(f"baseline (mcap-ros2-support per message): median {base_time:.3f} s "
               f"({1e6 * base_time / args.messages:.2f} µs/message)")
