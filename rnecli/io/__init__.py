@@ -140,6 +140,23 @@ class CsvReadNotes:
         return list(self.notes)
 
 
+def _median(values) -> float:
+    """``np.median`` of a 1-D float array (NaN if it holds one), computed the same way (the middle
+    value, or the mean of the two middle ones, of a partition) without it: ``np.median``'s first
+    call imports ``numpy.ma``, ~10 ms of every CSV run."""
+    import numpy as np
+
+    a = np.asarray(values, dtype=float).ravel()
+    n = len(a)
+    if n == 0 or np.isnan(a).any():
+        return float("nan")
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    part = np.partition(a, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2)
+
+
 def _time_step_checked(chunks, require_time: bool) -> Iterator[Trajectory]:
     """CSV chunks, the first one's median time step checked for a time column that is evidently not
     in seconds (ms, µs, ns without --time-unit): a warning in ``metadata["read_stats"]``."""
@@ -156,7 +173,7 @@ def _time_step_checked(chunks, require_time: bool) -> Iterator[Trajectory]:
             if dialect is not None:
                 notes.notes += [n for n in dialect.notes if n.startswith("--time-unit")]
             if require_time and chunk.n_samples > 1:
-                warning = time_step_warning(float(np.median(np.diff(chunk.time))), dialect)
+                warning = time_step_warning(_median(np.diff(chunk.time)), dialect)
                 if warning:
                     notes.notes.append(f"{chunk.source}: {warning}")
             chunk.metadata["read_stats"] = notes  # the metadata dict is shared by every chunk of the file

@@ -143,9 +143,13 @@ class _BatchDecoder:
             rows = np.flatnonzero(batch.channel_id == channel_id)
             where = f"topic {self.topics[int(channel_id)]}"
             if self.kinds[int(channel_id)] == "cdr":
+                # The generic decoder is made only if a message needs it (importing mcap-ros2-support
+                # and parsing the schema is ~50 ms of a run whose messages all have a regular layout).
+                def generic(data, channel=int(channel_id)):
+                    return self._generic_decoder(channel)(data)
                 try:
                     decoded = decode_joint_states(batch.buffer, batch.offsets[rows], batch.lengths[rows],
-                                                  generic=self._generic_decoder(int(channel_id)))
+                                                  generic=generic)
                 except ValueError as error:
                     raise InputError(self.source.path, f"{where}, message at log time {batch.log_time[rows[0]]} ns "
                                      "or after", f"{error}") from None
