@@ -1,0 +1,89 @@
+"""Start-up of small runs (issue 17): what a cached run imports, and the helpers that keep it light.
+
+A cached run (the model from rnecli's model cache) must not import the URDF parser's stack
+(yourdfpy, trimesh, scipy) nor libraries the run does not use; an MCAP run with regular JointState
+messages does not import mcap-ros2-support's generic decoder. Checked in a fresh interpreter, as
+the console script starts."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import SAMPLE_DATA
+from rnecli.io import _median
+
+HEAVY = ("yourdfpy", "trimesh", "scipy", "toppra", "rerun", "polars", "pandas", "matplotlib", "dask", "rosbags",
+         "numpy.ma", "mcap_ros2")
+
+PROBE = """
+import json, sys
+from rnecli.cli import main
+try:
+    main.main(sys.argv[1:])
+except SystemExit as exit:
+    status = exit.code
+print(json.dumps([status, sorted(sys.modules)]))
+"""
+
+
+def imported_by(args, tmp_path):
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    env.pop("RNECLI_NO_CACHE", None)
+    command = [sys.executable, "-c", PROBE, *[str(a) for a in args]]
+    subprocess.run(command, env=env, check=True, capture_output=True)  # fills the model cache
+    result = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
+    status, modules = json.loads(result.stdout.strip().splitlines()[-1])
+    assert status in (0, None)
+    return set(modules)
+
+
+def heavy(modules):
+    return sorted(m for m in modules if m in HEAVY or m.split(".")[0] in HEAVY)
+
+
+def test_cached_csv_run_imports_nothing_heavy(tmp_path):
+    modules = imported_by(["torques", SAMPLE_DATA / "arm7.urdf", SAMPLE_DATA / "arm7_trajectory.csv",
+                           "-o", tmp_path / "out.csv", "-q"], tmp_path)
+    assert heavy(modules) == []
+
+
+def test_cached_mcap_run_imports_nothing_heavy(tmp_path):
+    from mcap.writer import Writer
+
+    from rnecli.io.jointstate import JOINT_STATE, JOINT_STATE_MSGDEF, encode_joint_states
+
+    source = tmp_path / "in.mcap"
+    joints = [f"arm7_joint{i}" for i in range(1, 8)]
+    n = 50
+    stamps = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
+    q = np.sin(np.arange(n)[:, None] * 0.01 + np.arange(7))
+    payloads = encode_joint_states(stamps, joints, q, np.cos(q), q)
+    with open(source, "wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema(JOINT_STATE, "ros2msg", JOINT_STATE_MSGDEF.encode())
+        channel = writer.register_channel("/joint_states", "cdr", schema)
+        for i in range(n):
+            writer.add_message(channel, int(stamps[i]), payloads[i].tobytes(), int(stamps[i]), i)
+        writer.finish()
+    modules = imported_by(["torques", SAMPLE_DATA / "arm7.urdf", source, "-o", tmp_path / "out.mcap", "-q"],
+                          tmp_path)
+    # (numpy.ma is left out here: numpy 2.4's np.unique, which the MCAP reader and writer use, imports it.)
+    assert [m for m in heavy(modules) if m != "numpy.ma"] == []
+    assert "rnecli.io.mcap.results" in modules  # the run did write MCAP (with /tf)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 10, 2501])
+def test_median_is_numpys_bit_for_bit(n):
+    rng = np.random.default_rng(n)
+    for scale in (1e-9, 1.0, 1e9):
+        values = rng.normal(size=n) * scale
+        assert _median(values) == float(np.median(values))
+    values[n // 2] = np.nan
+    assert np.isnan(_median(values))
