@@ -35,6 +35,9 @@ def main(argv=None) -> None:
     scratch = Path(tempfile.mkdtemp(prefix="rnecli-small-"))
     env = dict(os.environ, XDG_CACHE_HOME=str(scratch / "cache"))
     env.pop("RNECLI_NO_CACHE", None)
+    # An installed rnecli has its bytecode (pip compiles it; an editable install writes it on first
+    # import): with PYTHONDONTWRITEBYTECODE set, every run would compile rnecli's sources again.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     rnecli = [sys.executable, "-m", "rnecli.cli"]
     run = [*rnecli, "torques", SAMPLE / "arm7.urdf", SAMPLE / "arm7_trajectory.csv", "-o", scratch / "out.csv"]
     jobs = {
