@@ -71,8 +71,8 @@ def child_env() -> dict:
     return env
 
 
-def run_ours(source: Path, output: Path) -> tuple[float, float]:
-    """(seconds, peak RSS MiB) of one `rnecli torques` process, started as the console script runs
+def run_ours(source: Path, output: Path) -> tuple[float, float, float]:
+    """(seconds, CPU seconds, peak RSS MiB) of one `rnecli torques` process, started as the console script runs
     (``python -m rnecli.cli``: its environment set-up and its orderly exit included); the RSS is the
     child's own, from ``wait4``."""
     env = child_env()
@@ -86,11 +86,11 @@ def run_ours(source: Path, output: Path) -> tuple[float, float]:
         if status != 0:
             errors.seek(0)
             raise SystemExit(errors.read().decode() or f"rnecli exited with wait status {status}")
-    return elapsed, usage.ru_maxrss / 1024
+    return elapsed, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
 
 
-def run_baseline(source: Path, output: Path) -> float:
-    """The per-message mcap-ros2-support way (see module doc), in this process."""
+def run_baseline(source: Path, output: Path) -> tuple[float, float]:
+    """(seconds, CPU seconds) of the per-message mcap-ros2-support way (see module doc), in this process."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from mcap_ros2.writer import Writer
@@ -100,7 +100,7 @@ def run_baseline(source: Path, output: Path) -> float:
     from rnecli.loaders import load_robot
     from rnecli.trajectory import second_derivative_from_velocity
 
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     model = load_robot(ROBOT)
     stamps, q, qd, effort = [], [], [], []
     with open(source, "rb") as handle:
@@ -126,7 +126,7 @@ def run_baseline(source: Path, output: Path) -> float:
                                                      "velocity": qd[i].tolist(), "effort": values.tolist()},
                                      log_time=int(stamps[i]), publish_time=int(stamps[i]))
         writer.finish()
-    return time.perf_counter() - started
+    return time.perf_counter() - started, time.process_time() - cpu
 
 
 def check_same(ours: Path, baseline: Path, limit: int = 50_000) -> float:
@@ -172,10 +172,11 @@ def main() -> None:
             ours.append(run_ours(source, folder / "ours.mcap"))
             if not args.no_baseline:
                 base.append(run_baseline(source, folder / "baseline.mcap"))
-        ours_time = statistics.median(t for t, _ in ours)
-        peak = max(m for _, m in ours)
+        ours_time = statistics.median(t for t, _, _ in ours)
+        ours_cpu = statistics.median(c for _, c, _ in ours)
+        peak = max(m for _, _, m in ours)
         print(f"rnecli torques MCAP→MCAP: median {ours_time:.3f} s over {args.repeats} "
-              f"({1e6 * ours_time / args.messages:.2f} µs/message), peak RSS {peak:.0f} MiB")
+              f"({1e6 * ours_time / args.messages:.2f} µs/message), CPU {ours_cpu:.3f} s, peak RSS {peak:.0f} MiB")
         from rnecli.loaders import load_robot
         from rnecli.run import run_torques
         model = load_robot(ROBOT)
@@ -189,11 +190,14 @@ def main() -> None:
               f"({1e6 * statistics.median(inside) / args.messages:.2f} µs/message)")
         if args.no_baseline:
             return
-        base_time = statistics.median(base)
+        base_time = statistics.median(t for t, _ in base)
+        base_cpu = statistics.median(c for _, c in base)
         print(f"baseline (mcap-ros2-support per message): median {base_time:.3f} s "
-              f"({1e6 * base_time / args.messages:.2f} µs/message)")
+              f"({1e6 * base_time / args.messages:.2f} µs/message), CPU {base_cpu:.3f} s")
         difference = check_same(folder / "ours.mcap", folder / "baseline.mcap")
-        print(f"speed-up: {base_time / ours_time:.1f}×; max |τ difference| {difference:.3g} N·m")
+        # The CPU ratio too: on a busy machine the wall times include waiting for a core.
+        print(f"speed-up: {base_time / ours_time:.1f}× (CPU time: {base_cpu / ours_cpu:.1f}×); "
+              f"max |τ difference| {difference:.3g} N·m; load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
