@@ -50,16 +50,25 @@ def main(argv=None) -> None:
     }
     subprocess.run([str(a) for a in run], env=env, check=True, capture_output=True)  # warm the cache
     walls: dict[str, list[float]] = {name: [] for name in jobs}
+    cpus: dict[str, list[float]] = {name: [] for name in jobs}
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for _ in range(args.repeats):
         for name, job in jobs.items():
             started = time.perf_counter()
-            subprocess.run([str(a) for a in job], env=env, check=True, capture_output=True)
+            process = subprocess.Popen([str(a) for a in job], env=env, stdout=subprocess.DEVNULL,
+                                       stderr=subprocess.DEVNULL)
+            _, status, usage = os.wait4(process.pid, 0)
             walls[name].append(time.perf_counter() - started)
-    print(f"\n| job (whole process, {args.repeats} interleaved runs) | median s | best s |")
-    print("|---|---|---|")
+            process.returncode = status  # reaped here, not by Popen
+            if status != 0:
+                raise SystemExit(f"{name}: wait status {status}")
+            # CPU seconds (user + system) too: on a shared machine the wall time includes waiting for a core.
+            cpus[name].append(usage.ru_utime + usage.ru_stime)
+    print(f"\n| job (whole process, {args.repeats} interleaved runs) | median s | best s | CPU s, median / best |")
+    print("|---|---|---|---|")
     for name, values in walls.items():
-        print(f"| {name} | {statistics.median(values):.3f} | {min(values):.3f} |")
+        print(f"| {name} | {statistics.median(values):.3f} | {min(values):.3f} | "
+              f"{statistics.median(cpus[name]):.3f} / {min(cpus[name]):.3f} |")
     print(f"\nload average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
