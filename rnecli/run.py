@@ -29,7 +29,7 @@ from .provenance import BackgroundSha256, RunInfo, retime_record, run_info, writ
 from .retime import RetimeOptions, RetimeResult, retime
 from .rotations import UNIT_WARNING
 from .streaming import Peak
-from .transforms import TfSampler, output_tree
+from .transforms import WORLD_FRAME, TfSampler, output_tree
 from .trajectory import concatenate, match_joints
 
 
@@ -213,7 +213,10 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 if record:
                     info = dataclasses.replace(info, **record)
                 floating = {"scalars": BASE_WRENCH_COLUMNS + tuple(c for e in extra_columns for c in e.columns),
-                            "base_frame": model.base_link} if model.floating else {}
+                            "base_frame": model.base_link,
+                            # the frame of the MCAP output's CoM and momentum messages: /tf's world frame
+                            "world_frame": (tree.base_edge[0] if tree is not None and tree.base_edge
+                                            else tf_world_frame or WORLD_FRAME)} if model.floating else {}
                 opened = NoOutput() if output_path is None else open_result_writer(output_path, model.independent_names,
                                             quantities=("position", "velocity", "acceleration", "effort"),
                                             extra=tuple(e.name for e in extra_series),

@@ -464,6 +464,68 @@ def test_mcap_output_carries_the_base_wrench(tmp_path, fmt):
     np.testing.assert_array_equal(np.array(got), expected)
 
 
+@pytest.mark.parametrize("fmt", ["cdr", "json"])
+def test_mcap_output_carries_every_scalar_column(tmp_path, fmt):
+    """The base rows of --components and the --centroidal columns reach an MCAP result too
+    (WrenchStamped /rnecli/<component>/base_wrench, PointStamped /rnecli/com, Vector3Stamped
+    /rnecli/momentum/linear|angular), bit for bit the CSV's values: no output column is dropped."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from rnecli.floating import floating_extra_columns
+    from rnecli.io.mcap.results import scalar_messages
+    from rnecli.pipeline import TorqueOptions
+    from rnecli.run import run_torques
+
+    model = load_robot(DATA / "solo12.urdf").with_floating_base()
+    path = tmp_path / "walk.csv"
+    write_floating_csv(path, model, np.arange(150) / 100.0)
+    extra = floating_extra_columns(model, centroidal=True, components=True)
+    run_torques(DATA / "solo12.urdf", path, tmp_path / "out.csv", TorqueOptions(), model=model, extra_columns=extra)
+    run_torques(DATA / "solo12.urdf", path, tmp_path / "out.mcap", TorqueOptions(), model=model, extra_columns=extra,
+                writer_options={"format": fmt})
+    columns = read_csv_columns(tmp_path / "out.csv")
+    scalars = [c for e in extra for c in e.columns]
+    plan = scalar_messages(scalars, "base_link", "world")
+    assert {c for _, _, _, cs in plan for c in cs} == set(scalars)  # every column has its message
+    topics = {topic: (kind, cs) for topic, kind, _, cs in plan}
+    assert {"/rnecli/com", "/rnecli/momentum/linear", "/rnecli/momentum/angular",
+            "/rnecli/gravity/base_wrench"} <= set(topics)
+    got: dict = {topic: [] for topic in topics}
+    with open(tmp_path / "out.mcap", "rb") as handle:
+        reader = make_reader(handle)
+        schemas = {c.topic: reader.get_summary().schemas[c.schema_id].name
+                   for c in reader.get_summary().channels.values()}
+        for _, channel, message in reader.iter_messages(topics=list(topics)):
+            kind = topics[channel.topic][0]
+            if fmt == "json":
+                m = json.loads(message.data)
+                frame = m["header"]["frame_id"]
+                values = ([m["wrench"][k][a] for k in ("force", "torque") for a in "xyz"] if kind == "wrench"
+                          else [m["point" if kind == "point" else "vector"][a] for a in "xyz"])
+            else:
+                size = int.from_bytes(message.data[12:16], "little")  # CDR: 4 header, stamp 8, string
+                frame = message.data[16:16 + size].rstrip(b"\0").decode()
+                values = np.frombuffer(message.data, "<f8", 6 if kind == "wrench" else 3,
+                                       len(message.data) - 8 * (6 if kind == "wrench" else 3)).tolist()
+            assert frame == ("base_link" if kind == "wrench" else "world")
+            got[channel.topic].append(values)
+    for topic, (kind, cs) in topics.items():
+        assert schemas[topic] == {"wrench": "geometry_msgs/msg/WrenchStamped",
+                                  "point": "geometry_msgs/msg/PointStamped",
+                                  "vector": "geometry_msgs/msg/Vector3Stamped"}[kind]
+        np.testing.assert_array_equal(np.array(got[topic]), np.column_stack([columns[c] for c in cs]))
+    if fmt == "cdr":  # Foxglove's own decoder reads them as the message types they claim
+        from mcap_ros2.decoder import DecoderFactory
+
+        with open(tmp_path / "out.mcap", "rb") as handle:
+            decoded = {ch.topic: m for _, ch, _, m in make_reader(handle, decoder_factories=[DecoderFactory()])
+                       .iter_decoded_messages(topics=["/rnecli/com", "/rnecli/momentum/angular"])}
+        assert decoded["/rnecli/com"].point.z == columns["com/z"][-1]
+        assert decoded["/rnecli/momentum/angular"].vector.x == columns["momentum/angular/x"][-1]
+
+
 def test_cli_torques_and_batch_with_a_floating_base(tmp_path):
     from click.testing import CliRunner
 

@@ -25,6 +25,8 @@ import numpy as np
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+POINT_STAMPED = "geometry_msgs/msg/PointStamped"
+VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 JOINT_STATE_NAMES = (JOINT_STATE, "sensor_msgs/JointState")
 
 _SEPARATOR = "=" * 80
@@ -56,6 +58,25 @@ float64 x
 float64 y
 float64 z
 {_HEADER_DEF}"""
+# A point (PointStamped, e.g. the centre of mass) or a free vector (Vector3Stamped, e.g. a momentum):
+# a header and three float64, x y z.
+POINT_STAMPED_MSGDEF = f"""std_msgs/Header header
+geometry_msgs/Point point
+{_SEPARATOR}
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+{_HEADER_DEF}"""
+VECTOR3_STAMPED_MSGDEF = f"""std_msgs/Header header
+geometry_msgs/Vector3 vector
+{_SEPARATOR}
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+{_HEADER_DEF}"""
+
 
 _CDR_LE = b"\x00\x01\x00\x00"
 MAX_TEMPLATES_PER_LENGTH = 8  # layouts tried per message length before the generic decoder takes the rest
@@ -347,6 +368,16 @@ def wrench_stamped_template(frame_id: str = ""):
     return bytes(builder.data), offset
 
 
+def vector_stamped_template(frame_id: str = ""):
+    """(template bytes, offset of x, y, z) of a PointStamped or Vector3Stamped layout (the same bytes:
+    a header, then three float64)."""
+    builder = _CdrBuilder()
+    builder.data += b"\0" * 8
+    builder.string(frame_id)
+    offset = builder.doubles(3)
+    return bytes(builder.data), offset
+
+
 def encode_joint_states(stamp_ns, names: Sequence[str], position, velocity=None, effort=None, *,
                         frame_id: str = "") -> np.ndarray:
     """(N, L) uint8: N JointState CDR messages (each row one message's bytes, same layout).
@@ -395,6 +426,13 @@ WRENCH_STAMPED_JSONSCHEMA: dict[str, Any] = {
 }
 
 
+def vector_stamped_jsonschema(title: str, key: str, description: str) -> dict[str, Any]:
+    """The jsonschema of a PointStamped (``key`` 'point') or Vector3Stamped (``key`` 'vector')."""
+    return {"title": title, "description": description, "type": "object",
+            "properties": {"header": JOINT_STATE_JSONSCHEMA["properties"]["header"],
+                           key: {"type": "object", "properties": {a: {"type": "number"} for a in "xyz"}}}}
+
+
 def _json_stamps(stamp_ns):
     sec, nanosec = split_stamp(stamp_ns)
     return sec.tolist(), nanosec.tolist()
@@ -426,6 +464,17 @@ def encode_wrench_stamped_json(stamp_ns, frame_id, force, torque):
     return [json.dumps({"header": {"stamp": {"sec": secs[i], "nanosec": nanos[i]}, "frame_id": frame_id},
                         "wrench": {"force": dict(zip("xyz", force[i])), "torque": dict(zip("xyz", torque[i]))}},
                        separators=(",", ":"), allow_nan=False).encode() for i in range(len(secs))]
+
+
+def encode_vector_stamped_json(stamp_ns, frame_id, key: str, values):
+    """JSON PointStamped (``key`` 'point') or Vector3Stamped (``key`` 'vector') messages, (T, 3) values."""
+    import json
+
+    secs, nanos = _json_stamps(stamp_ns)
+    rows = np.asarray(values, float).tolist()
+    return [json.dumps({"header": {"stamp": {"sec": secs[i], "nanosec": nanos[i]}, "frame_id": frame_id},
+                        key: dict(zip("xyz", rows[i]))}, separators=(",", ":"), allow_nan=False).encode()
+            for i in range(len(secs))]
 
 
 def decode_json_joint_state(message: dict, *, acceleration: bool = False):

@@ -20,9 +20,11 @@ from ...defaults import (BASE_WRENCH_TOPIC, MCAP_FORMAT, MCAP_FORMATS, MEASURED_
                          WRENCH_TOPIC_PREFIX)
 from ...errors import InputError
 from ..atomic import AtomicOutput
-from ..jointstate import (JOINT_STATE, JOINT_STATE_JSONSCHEMA, JOINT_STATE_MSGDEF, WRENCH_STAMPED,
+from ..jointstate import (JOINT_STATE, JOINT_STATE_JSONSCHEMA, JOINT_STATE_MSGDEF, POINT_STAMPED,
+                          POINT_STAMPED_MSGDEF, VECTOR3_STAMPED, VECTOR3_STAMPED_MSGDEF, WRENCH_STAMPED,
                           WRENCH_STAMPED_JSONSCHEMA, WRENCH_STAMPED_MSGDEF, encode_joint_states_json,
-                          encode_wrench_stamped_json, joint_state_template, split_stamp, wrench_stamped_template)
+                          encode_vector_stamped_json, encode_wrench_stamped_json, joint_state_template, split_stamp,
+                          vector_stamped_jsonschema, vector_stamped_template, wrench_stamped_template)
 from ..tf import (ROBOT_DESCRIPTION_TOPIC, STRING, STRING_JSONSCHEMA, STRING_MSGDEF, TF_MESSAGE, TF_MESSAGE_JSONSCHEMA,
                   TF_MESSAGE_MSGDEF, TF_STATIC_TOPIC, TF_TOPIC, TfTree, encode_string, encode_tf_messages,
                   encode_tf_messages_json, fill_tf_messages, tf_message_template)
@@ -40,8 +42,44 @@ ROS2_QOS_PROFILES = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 
 ROS2_LATCHED_QOS_PROFILES = ROS2_QOS_PROFILES.replace("durability: 2", "durability: 1")
 
 
-#: A channel of the output: "effort", "measured_effort", an extra series' name, or ("wrench", joint).
+#: A channel of the output: "effort", "measured_effort", an extra series' name, ("wrench", joint), or
+#: ("scalars", topic) for a message made of scalar columns.
 ChannelKey = Union[str, tuple[str, str]]
+
+#: The messages of the kinds of scalar-column groups: (type name, message definition, JSON field).
+_VECTOR_MESSAGES = {"point": (POINT_STAMPED, POINT_STAMPED_MSGDEF, "point"),
+                    "vector": (VECTOR3_STAMPED, VECTOR3_STAMPED_MSGDEF, "vector")}
+
+
+def scalar_messages(scalars, base_frame: str | None, world_frame: str | None) -> list[tuple]:
+    """The messages that carry a result's scalar columns (a CSV's ``base/…``, ``<component>/base/…``,
+    ``com/…``, ``momentum/…``), as (topic, kind, frame id, columns): a ``P/force/x|y|z`` +
+    ``P/moment/x|y|z`` group is a WrenchStamped ``/rnecli/P_wrench`` in the base frame (``base``
+    itself is :data:`BASE_WRENCH_TOPIC`, written from the chunk's ``base_force``/``base_moment``, so
+    it is skipped here); ``com/x|y|z`` a PointStamped ``/rnecli/com`` and any other ``P/x|y|z`` a
+    Vector3Stamped ``/rnecli/P``, both in the world frame (module docs of :mod:`rnecli.floating`).
+    A column that fits no group is a programming error (``ValueError``): no column is dropped."""
+    present, used, out = set(scalars), set(), []
+
+    def triple(prefix):
+        return [f"{prefix}/{axis}" for axis in "xyz"]
+    for name in scalars:
+        if name in used:
+            continue
+        head = name.rpartition("/")[0]
+        owner = head[:-len("/force")] if head.endswith("/force") or head == "force" else None
+        if owner is not None and present.issuperset(triple(head) + triple(f"{owner}/moment")):
+            columns = triple(head) + triple(f"{owner}/moment")
+            used.update(columns)
+            if owner != "base":
+                out.append((f"/rnecli/{_topic_part(owner)}_wrench", "wrench", base_frame or "", columns))
+        elif head and present.issuperset(triple(head)):
+            used.update(triple(head))
+            out.append((f"/rnecli/{_topic_part(head)}", "point" if head == "com" else "vector", world_frame or "",
+                        triple(head)))
+        else:
+            raise ValueError(f"McapResultWriter: no message carries the column '{name}'")
+    return out
 
 
 def _topic_part(name: str) -> str:
@@ -73,7 +111,7 @@ class McapResultWriter:
                  extra=(), wrenches=False, metadata=None, output_topic: str = OUTPUT_TOPIC,
                  format: str = MCAP_FORMAT, copy_input=None, frames=None, salvage: bool = False,
                  chunk_bytes: int = 1 << 20, tf: TfTree | None = None, start_time_ns: int | None = None,
-                 base_frame: str | None = None, **_ignored):
+                 base_frame: str | None = None, scalars=(), world_frame: str | None = None, **_ignored):
         if format not in MCAP_FORMATS:
             raise ValueError("format must be 'cdr' or 'json'")
         self.path = path
@@ -89,6 +127,8 @@ class McapResultWriter:
         self.chunk_bytes = chunk_bytes
         # A floating base's link: its wrench (chunk["base_force"], ["base_moment"]) goes to BASE_WRENCH_TOPIC.
         self.base_frame = base_frame
+        # The other scalar columns (the base rows of --components, --centroidal), one message each.
+        self.vectors = scalar_messages(scalars, base_frame, world_frame)
         self._output = AtomicOutput(path)
         self._file: McapFileWriter | None = None
         self._channels: dict[ChannelKey, int] = {}  # channel ids, registered with the first chunk
@@ -138,11 +178,18 @@ class McapResultWriter:
         if self.format == "cdr":
             joint_schema = f.add_schema(JOINT_STATE, "ros2msg", JOINT_STATE_MSGDEF.encode())
             wrench_schema = (f.add_schema(WRENCH_STAMPED, "ros2msg", WRENCH_STAMPED_MSGDEF.encode())
-                             if self.wrenches or self.base_frame else 0)
+                             if self.wrenches or self.base_frame or self.vectors else 0)
+            vector_schemas = {kind: f.add_schema(name, "ros2msg", definition.encode())
+                              for kind, (name, definition, _) in _VECTOR_MESSAGES.items()
+                              if any(v[1] == kind for v in self.vectors)}
         else:
             joint_schema = f.add_schema(JOINT_STATE, "jsonschema", json.dumps(JOINT_STATE_JSONSCHEMA).encode())
             wrench_schema = (f.add_schema(WRENCH_STAMPED, "jsonschema", json.dumps(WRENCH_STAMPED_JSONSCHEMA).encode())
-                             if self.wrenches or self.base_frame else 0)
+                             if self.wrenches or self.base_frame or self.vectors else 0)
+            vector_schemas = {kind: f.add_schema(name, "jsonschema", json.dumps(vector_stamped_jsonschema(
+                                  name, key, f"{name} as JSON, in header.frame_id")).encode())
+                              for kind, (name, _, key) in _VECTOR_MESSAGES.items()
+                              if any(v[1] == kind for v in self.vectors)}
         encoding = self.format
         metadata = {"offered_qos_profiles": ROS2_QOS_PROFILES} if self.format == "cdr" else {}
 
@@ -160,6 +207,8 @@ class McapResultWriter:
                 channels[("wrench", joint)] = channel(WRENCH_TOPIC_PREFIX + _topic_part(joint), wrench_schema)
         if self.base_frame:
             channels["base_wrench"] = channel(BASE_WRENCH_TOPIC, wrench_schema)
+        for topic, kind, _, _ in self.vectors:
+            channels[("scalars", topic)] = channel(topic, wrench_schema if kind == "wrench" else vector_schemas[kind])
         self._channels = channels
 
     def _register_tf(self, channels: dict) -> None:
@@ -317,6 +366,11 @@ class McapResultWriter:
         if self.base_frame:
             blocks.append((self._channels["base_wrench"], wrench(time_ns, self.base_frame, chunk["base_force"],
                                                                  chunk["base_moment"])))
+        for topic, kind, frame, columns in self.vectors:
+            values = np.column_stack([chunk[c] for c in columns])
+            blocks.append((self._channels[("scalars", topic)],
+                           wrench(time_ns, frame, values[:, :3], values[:, 3:]) if kind == "wrench" else
+                           encode_vector_stamped_json(time_ns, frame, _VECTOR_MESSAGES[kind][2], values)))
         main = layout_records(blocks, time_ns, self.rows)
         self._writer.write_records(*(self._with_tf(main, chunk, time_ns) if "tf" in self._channels else main))
         self.rows += len(time_ns)
@@ -347,6 +401,10 @@ class McapResultWriter:
             template, offset = wrench_stamped_template(self.base_frame)
             fields = [(offset, 6, lambda c: np.concatenate([c["base_force"], c["base_moment"]], axis=1))]
             messages.append((self._channels["base_wrench"], template, fields))
+        for topic, kind, frame, columns in self.vectors:
+            template, offset = wrench_stamped_template(frame) if kind == "wrench" else vector_stamped_template(frame)
+            fields = [(offset, len(columns), lambda c, columns=columns: np.column_stack([c[k] for k in columns]))]
+            messages.append((self._channels[("scalars", topic)], template, fields))
         row, blocks = bytearray(), []
         dtype = {"names": [], "formats": [], "offsets": []}
 
