@@ -60,22 +60,15 @@ float64 z
 {_HEADER_DEF}"""
 # A point (PointStamped, e.g. the centre of mass) or a free vector (Vector3Stamped, e.g. a momentum):
 # a header and three float64, x y z.
-POINT_STAMPED_MSGDEF = f"""std_msgs/Header header
-geometry_msgs/Point point
-{_SEPARATOR}
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-{_HEADER_DEF}"""
-VECTOR3_STAMPED_MSGDEF = f"""std_msgs/Header header
-geometry_msgs/Vector3 vector
-{_SEPARATOR}
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-{_HEADER_DEF}"""
+
+
+def _xyz_stamped_msgdef(kind: str, field: str) -> str:
+    return (f"std_msgs/Header header\ngeometry_msgs/{kind} {field}\n{_SEPARATOR}\nMSG: geometry_msgs/{kind}\n"
+            f"float64 x\nfloat64 y\nfloat64 z\n{_HEADER_DEF}")
+
+
+POINT_STAMPED_MSGDEF = _xyz_stamped_msgdef("Point", "point")
+VECTOR3_STAMPED_MSGDEF = _xyz_stamped_msgdef("Vector3", "vector")
 
 
 _CDR_LE = b"\x00\x01\x00\x00"
