@@ -58,11 +58,11 @@ float64 x
 float64 y
 float64 z
 {_HEADER_DEF}"""
-# A point (PointStamped, e.g. the centre of mass) or a free vector (Vector3Stamped, e.g. a momentum):
-# a header and three float64, x y z.
 
 
 def _xyz_stamped_msgdef(kind: str, field: str) -> str:
+    """A point (PointStamped, e.g. the centre of mass) or a free vector (Vector3Stamped, e.g. a
+    momentum): a header and three float64, x y z."""
     return (f"std_msgs/Header header\ngeometry_msgs/{kind} {field}\n{_SEPARATOR}\nMSG: geometry_msgs/{kind}\n"
             f"float64 x\nfloat64 y\nfloat64 z\n{_HEADER_DEF}")
 
