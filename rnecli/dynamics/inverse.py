@@ -124,13 +124,17 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
     plan = plan_for(model)
     g = np.asarray(gravity, float)
     width = n
+    q_in: np.ndarray | tuple = q_full
+    qd_in: np.ndarray | tuple = qd_full
+    qdd_in: np.ndarray | tuple = qdd_full
     if model.floating:
         if base is None:
             raise InputError(model.source, "floating base", "its motion is needed (rnea(..., base=BaseMotion(...)))")
-        # The free flyer's coordinates follow the joints' (the kernel's q_{n+k}, qd_{n+k}, tau_{n+k}).
+        # The free flyer's coordinates follow the joints' (the kernel's q_{n+k}, qd_{n+k}, tau_{n+k}),
+        # as column parts: each block is transposed from both into one row array, so the whole log is
+        # never copied into one wider array first (that copy was a quarter of a floating call's time).
         q_base, qd_base, qdd_base = base.coordinates(T)
-        q_full, qd_full, qdd_full = (np.hstack([a, b]) for a, b in
-                                     ((q_full, q_base), (qd_full, qd_base), (qdd_full, qdd_base)))
+        q_in, qd_in, qdd_in = (q_full, q_base), (qd_full, qd_base), (qdd_full, qdd_base)
         width = n + 6
         threads = 1
     tau = np.empty((T, width))
@@ -150,7 +154,7 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
     base_input = base_acceleration(g)
     loads = body_force is not None
     compiled = kernel(plan, base_input, loads, wrenches)
-    inputs = (q_full, qd_full, qdd_full, None if g.ndim == 1 else g, body_force, body_moment)
+    inputs = (q_in, qd_in, qdd_in, None if g.ndim == 1 else g, body_force, body_moment)
     outputs = (tau, force, moment)
     threads = max(1, int(threads))
     if threads > 1 and len(starts) > 1:
