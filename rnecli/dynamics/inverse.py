@@ -65,17 +65,23 @@ class BaseMotion:
 
     def coordinates(self, T: int):
         """The free-flyer coordinates (q (T, 7), q̇ (T, 6), q̈ (T, 6)) of :data:`rnecli.joints.FREE_FLYER`."""
+        return tuple(np.hstack(parts) for parts in self.coordinate_parts(T))
+
+    def coordinate_parts(self, T: int):
+        """:meth:`coordinates` as column parts, not copied: ((position, orientation), (linear velocity,
+        angular velocity), (linear acceleration, angular acceleration)); a part not given is a
+        read-only zero view (no memory)."""
         def series(name, value, width):
-            array = np.zeros((T, width)) if value is None else np.asarray(value, float)
+            if value is None:
+                return np.broadcast_to(0.0, (T, width))
+            array = np.asarray(value, float)
             if array.shape != (T, width):
                 raise InputError(None, f"base {name}", f"expected an array of shape ({T}, {width}), got {array.shape}")
             return array
-        q = np.hstack([series("position", self.position, 3), series("orientation", self.orientation, 4)])
-        qd = np.hstack([series("linear velocity", self.linear_velocity, 3),
-                        series("angular velocity", self.angular_velocity, 3)])
-        qdd = np.hstack([series("linear acceleration", self.linear_acceleration, 3),
-                         series("angular acceleration", self.angular_acceleration, 3)])
-        return q, qd, qdd
+        return ((series("position", self.position, 3), series("orientation", self.orientation, 4)),
+                (series("linear velocity", self.linear_velocity, 3), series("angular velocity", self.angular_velocity, 3)),
+                (series("linear acceleration", self.linear_acceleration, 3),
+                 series("angular acceleration", self.angular_acceleration, 3)))
 
 
 @dataclass(frozen=True)
@@ -133,8 +139,8 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
         # The free flyer's coordinates follow the joints' (the kernel's q_{n+k}, qd_{n+k}, tau_{n+k}),
         # as column parts: each block is transposed from both into one row array, so the whole log is
         # never copied into one wider array first (that copy was a quarter of a floating call's time).
-        q_base, qd_base, qdd_base = base.coordinates(T)
-        q_in, qd_in, qdd_in = (q_full, q_base), (qd_full, qd_base), (qdd_full, qdd_base)
+        q_base, qd_base, qdd_base = base.coordinate_parts(T)
+        q_in, qd_in, qdd_in = (q_full, *q_base), (qd_full, *qd_base), (qdd_full, *qdd_base)
         width = n + 6
         threads = 1
     tau = np.empty((T, width))
