@@ -79,7 +79,8 @@ class BaseMotion:
                 raise InputError(None, f"base {name}", f"expected an array of shape ({T}, {width}), got {array.shape}")
             return array
         return ((series("position", self.position, 3), series("orientation", self.orientation, 4)),
-                (series("linear velocity", self.linear_velocity, 3), series("angular velocity", self.angular_velocity, 3)),
+                (series("linear velocity", self.linear_velocity, 3),
+                 series("angular velocity", self.angular_velocity, 3)),
                 (series("linear acceleration", self.linear_acceleration, 3),
                  series("angular acceleration", self.angular_acceleration, 3)))
 
