@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -73,11 +74,15 @@ def core(samples: int, slice_size: int, repeats: int) -> None:
         for _ in range(calls):
             pin.rneaInParallel(1, pool, Q, V, A, out)
     best = {"ours": float("inf"), "pin": float("inf")}
+    ratios = []
     for _ in range(repeats):  # interleaved: a change of load hits both alike
+        took = {}
         for key, job in (("ours", ours), ("pin", theirs)):
             started = time.perf_counter()
             job()
-            best[key] = min(best[key], time.perf_counter() - started)
+            took[key] = time.perf_counter() - started
+            best[key] = min(best[key], took[key])
+        ratios.append(took["pin"] / took["ours"])
     tau = rnea(model, q, qd, qdd, base=base, wrenches=False)[0]
     error = max(np.abs(tau[:, n:] - out[0:6].T).max() / np.abs(out[0:6]).max(),
                 np.abs(tau[:, :n] - out[v_index].T).max() / np.abs(out[v_index]).max())
@@ -85,7 +90,10 @@ def core(samples: int, slice_size: int, repeats: int) -> None:
     print(f"core, {model.name} floating ({n} joints + free flyer), {total:.0e} samples in slices of {T:.0e}:")
     print(f"  rnecli rnea              {total / best['ours']:12.4g} samples/s ({best['ours']:.3f} s)")
     print(f"  pin.rneaInParallel(1)    {total / best['pin']:12.4g} samples/s ({best['pin']:.3f} s)")
-    print(f"  ratio                    {best['pin'] / best['ours']:.2f}×   (max relative difference {error:.1e})")
+    print(f"  ratio                    {best['pin'] / best['ours']:.2f}× of the best times, "
+          f"{statistics.median(ratios):.2f}× median of {len(ratios)} interleaved rounds "
+          f"(max relative difference {error:.1e})")
+    print("  (rnecli in this one process: a floating call always runs single-process; Pinocchio with one thread)")
 
 
 def write_log(path: Path, samples: int, names, block: int = 200_000) -> None:
