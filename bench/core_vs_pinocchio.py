@@ -121,7 +121,10 @@ def main(argv=None) -> int:
     parser.add_argument("--slice", type=float, default=1e5, help="samples per call (both methods)")
     parser.add_argument("--rounds", type=int, default=9)
     args = parser.parse_args(argv)
-    print("rnecli: one process (threads=1); Pinocchio: rneaInParallel with one thread")
+    import rnecli
+
+    print(f"rnecli ({Path(rnecli.__file__).parent}): one process (threads=1); "
+          "Pinocchio: rneaInParallel with one thread")
     with tempfile.TemporaryDirectory() as scratch:
         for name in args.robots:
             compare(name, robot_path(name, Path(scratch)), int(args.samples), int(args.slice), args.rounds)
