@@ -45,7 +45,7 @@ def robot_path(name: str, scratch: Path) -> Path:
     return ROOT / "tests" / "data" / "floating" / "talos_reduced.urdf"
 
 
-def compare(name: str, path: Path, samples: int, slice_size: int, rounds: int) -> None:
+def compare(name: str, path: Path, samples: int, slice_size: int, rounds: int, threads: int = 1) -> None:
     import pinocchio as pin
 
     from rnecli.dynamics import BaseMotion, inverse_dynamics
@@ -82,7 +82,7 @@ def compare(name: str, path: Path, samples: int, slice_size: int, rounds: int) -
 
     def ours():
         for _ in range(calls):
-            inverse_dynamics(model, q, qd, qdd, friction=False, threads=1, **kwargs)
+            inverse_dynamics(model, q, qd, qdd, friction=False, threads=threads, **kwargs)
 
     def theirs():
         for _ in range(calls):
@@ -120,14 +120,19 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", type=float, default=2e5, help="samples per job and round")
     parser.add_argument("--slice", type=float, default=1e5, help="samples per call (both methods)")
     parser.add_argument("--rounds", type=int, default=9)
+    parser.add_argument("--threads", type=int, default=1,
+                        help="rnecli's processes (1: the single-process comparison the targets ask for; "
+                             "N > 1: this process and N − 1 workers, CPU time then counts only this process)")
     args = parser.parse_args(argv)
     import rnecli
 
-    print(f"rnecli ({Path(rnecli.__file__).parent}): one process (threads=1); "
+    side = "one process (threads=1)" if args.threads == 1 else f"{args.threads} processes (threads={args.threads})"
+    print(f"rnecli ({Path(rnecli.__file__).parent}): {side}; "
           "Pinocchio: rneaInParallel with one thread")
     with tempfile.TemporaryDirectory() as scratch:
         for name in args.robots:
-            compare(name, robot_path(name, Path(scratch)), int(args.samples), int(args.slice), args.rounds)
+            compare(name, robot_path(name, Path(scratch)), int(args.samples), int(args.slice), args.rounds,
+                    args.threads)
     return 0
 
 

@@ -80,3 +80,32 @@ def test_a_workspace_queue_serves_blocks_of_several_lengths_and_kernels():
                 outs.append(out)
             for a, b in zip(*outs):
                 assert (a is None and b is None) or np.array_equal(a, b)
+
+
+def test_floating_base_calls_share_the_worker_processes_bit_identically(monkeypatch):
+    """threads ≥ 2 on a floating base: the free flyer's columns (7 position, 6 velocity coordinates) and
+    the base body's load row pass through the shared slots; the same bits as one process, with small
+    slots (several rounds) and per-sample gravity, loads and wrench outputs."""
+    from rnecli.dynamics import pool
+
+    pool.shutdown()
+    try:
+        monkeypatch.setattr(pool, "SLOT_BYTES", 8192)
+        model = load_robot(FLOATING / "solo12.urdf").with_floating_base()
+        n = model.n_joints
+        rng = np.random.default_rng(4)
+        T = 777
+        q, qd, qdd, base = _motion(rng, T, n)
+        bf, bm = rng.normal(size=(T, n + 1, 3)), rng.normal(size=(T, n + 1, 3))
+        gravity = rng.normal(size=(T, 3)) * 9.81
+        for kwargs in ({}, {"gravity": gravity, "body_force": bf, "body_moment": bm}):
+            for wrenches in (False, True):
+                one = rnea(model, q, qd, qdd, base=base, wrenches=wrenches, **kwargs)
+                for threads, block in ((2, 16), (3, 100)):
+                    many = rnea(model, q, qd, qdd, base=base, wrenches=wrenches, threads=threads, block=block, **kwargs)
+                    for a, b in zip(many, one):
+                        assert (a is None and b is None) or np.array_equal(a, b), (kwargs.keys(), wrenches, threads)
+        status = pool.status(2)
+        assert status is not None and len(status.pids) == 1
+    finally:
+        pool.shutdown()

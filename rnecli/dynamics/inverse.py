@@ -121,8 +121,7 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
     A floating base (``model.floating``) needs ``base``, its motion; ``gravity`` is then in the world
     frame, the body loads have n + 1 rows (the last: the base body's), and ``tau`` is (T, n + 6): its
     last six columns are the base's generalised force (force, moment about the base origin; base
-    coordinates). Such a call runs in this process whatever ``threads`` (the worker pool's shared
-    slots hold one column per joint).
+    coordinates). With ``threads`` ≥ 2 it is shared with the worker processes like any other call.
     """
     q_full = np.asarray(q_full, float)
     qd_full = np.asarray(qd_full, float)
@@ -143,7 +142,6 @@ def rnea(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=DEFAULT_GRAVIT
         q_base, qd_base, qdd_base = base.coordinate_parts(T)
         q_in, qd_in, qdd_in = (q_full, *q_base), (qd_full, *qd_base), (qdd_full, *qdd_base)
         width = n + 6
-        threads = 1
     tau = np.empty((T, width))
     force = moment = None
     if wrenches:

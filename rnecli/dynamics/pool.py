@@ -55,16 +55,27 @@ class WorkerError(RuntimeError):
     """An rnea worker process died or failed (an internal error, not bad input)."""
 
 
-def _layout(n: int, capacity: int, g_array: bool, loads: bool, wrenches: bool):
-    """(name, shape, byte offset) of each array in a slot for ``capacity`` samples of ``n`` joints."""
-    shapes: list[tuple[str, tuple[int, ...]]] = [("q", (capacity, n)), ("qd", (capacity, n)), ("qdd", (capacity, n))]
+def _widths(plan: Plan) -> tuple[int, int, int, int]:
+    """(q columns, q̇ / q̈ / τ columns, body-load rows, joint-wrench rows) of a plan's calls: a floating
+    base (its body is the plan's extra joint) adds its 7 position and 6 velocity coordinates after the
+    joints' and its body's load row; the joint wrenches stay one per joint."""
+    n = plan.n
+    return (n + 7, n + 6, n + 1, n) if len(plan.joints) > n else (n, n, n, n)
+
+
+def _layout(widths: tuple[int, int, int, int], capacity: int, g_array: bool, loads: bool, wrenches: bool):
+    """(name, shape, byte offset) of each array in a slot for ``capacity`` samples (``widths``: see
+    :func:`_widths`)."""
+    nq, nv, n_loads, n_wrenches = widths
+    shapes: list[tuple[str, tuple[int, ...]]] = [("q", (capacity, nq)), ("qd", (capacity, nv)),
+                                                 ("qdd", (capacity, nv))]
     if g_array:
         shapes.append(("g", (capacity, 3)))
     if loads:
-        shapes += [("bf", (capacity, n, 3)), ("bm", (capacity, n, 3))]
-    shapes.append(("tau", (capacity, n)))
+        shapes += [("bf", (capacity, n_loads, 3)), ("bm", (capacity, n_loads, 3))]
+    shapes.append(("tau", (capacity, nv)))
     if wrenches:
-        shapes += [("force", (capacity, n, 3)), ("moment", (capacity, n, 3))]
+        shapes += [("force", (capacity, n_wrenches, 3)), ("moment", (capacity, n_wrenches, 3))]
     offset, out = 0, []
     for name, shape in shapes:
         out.append((name, shape, offset))
@@ -72,8 +83,22 @@ def _layout(n: int, capacity: int, g_array: bool, loads: bool, wrenches: bool):
     return out
 
 
-def _bytes_per_sample(n: int, g_array: bool, loads: bool, wrenches: bool) -> int:
-    return 8 * (4 * n + 3 * g_array + 6 * n * loads + 6 * n * wrenches)
+def _bytes_per_sample(widths: tuple[int, int, int, int], g_array: bool, loads: bool, wrenches: bool) -> int:
+    nq, nv, n_loads, n_wrenches = widths
+    return 8 * (nq + 3 * nv + 3 * g_array + 6 * n_loads * loads + 6 * n_wrenches * wrenches)
+
+
+def _copy_in(target: np.ndarray, series, first: int, size: int) -> None:
+    """Samples ``first:first + size`` of ``series`` (an array, or a tuple of column parts side by side)
+    into the first rows of ``target``."""
+    if not isinstance(series, tuple):
+        np.copyto(target[:size], series[first:first + size])
+        return
+    at = 0
+    for part in series:
+        width = part.shape[1]
+        np.copyto(target[:size, at:at + width], part[first:first + size])
+        at += width
 
 
 def _views(buffer, layout) -> dict:
@@ -128,7 +153,7 @@ def _worker_main(conn) -> None:
                 base, loads, wrenches = key
                 g_array = base == ("array",) * 3
                 assert shm is not None, "a run request before the slot was attached"
-                v = _views(shm.buf, _layout(plan.n, capacity, g_array, loads, wrenches))
+                v = _views(shm.buf, _layout(_widths(plan), capacity, g_array, loads, wrenches))
                 if workspace_key != (token, key, block):  # scratch buffers fit one kernel
                     workspaces, workspace_key = queue.SimpleQueue(), (token, key, block)
                 run_blocks(compiled, (v["q"], v["qd"], v["qdd"], v.get("g"), v.get("bf"), v.get("bm")),
@@ -230,13 +255,14 @@ class _Pool:
 
     def _run(self, plan: Plan, key, block, inputs, outputs) -> None:
         base, loads, wrenches = key
-        T, n = inputs[0].shape
+        T = (inputs[0][0] if isinstance(inputs[0], tuple) else inputs[0]).shape[0]
+        widths = _widths(plan)
         g_array = inputs[3] is not None
-        per_sample = _bytes_per_sample(n, g_array, loads, wrenches)
+        per_sample = _bytes_per_sample(widths, g_array, loads, wrenches)
         if per_sample * block > self.slot_bytes:
             self._grow(per_sample * block)
         capacity = self.slot_bytes // per_sample // block * block  # whole blocks per worker
-        layout = _layout(n, capacity, g_array, loads, wrenches)
+        layout = _layout(widths, capacity, g_array, loads, wrenches)
         views = [_views(shm.buf, layout) for _, _, shm in self.workers]
         token = plan.token
         for k in range(len(self.workers)):
@@ -269,7 +295,7 @@ class _Pool:
                 v = views[k]
                 for name, array in zip(names_in, inputs):
                     if array is not None:
-                        np.copyto(v[name][:size], array[first:first + size])
+                        _copy_in(v[name], array, first, size)
                 self._send(k, ("run", token, key, capacity, size, block))
             run_blocks(compiled, inputs, outputs, at, start + total, block, workspaces)
             for k, _, _ in ranges:
