@@ -37,7 +37,7 @@ import numpy as np
 
 from . import defaults
 from .dynamics import parameter_names, regressor
-from .dynamics.regressor import inertial_from_parameters, known_torque, model_parameters
+from .dynamics.regressor import inertial_from_parameters, known_torque, model_parameters, regressor_rows
 from .errors import InputError
 from .model import RobotModel
 
@@ -86,18 +86,18 @@ class NormalEquations:
         self.qdd_steps = np.zeros(dof)  # Σ (Δq̈)² between consecutive samples: white noise's 2σ², a smooth q̈'s ~0
         self.steps = 0
 
-    def add(self, Y: np.ndarray, y: np.ndarray, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray,
-            pattern: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
-        """``Y`` (T, dof, P) all columns; ``pattern[j]``: joint j's structurally non-zero columns, as
-        (indices into Y's columns, their positions among the free parameters): a joint sees only the
-        bodies of its subtree, so its products are much smaller than P × P."""
-        for j, (columns, positions) in enumerate(pattern):
-            Yj = Y[:, j, columns]
-            self.G[j][np.ix_(positions, positions)] += Yj.T @ Yj
-            self.b[j][positions] += Yj.T @ y[:, j]
-        self.yy += (y * y).sum(axis=0)
+    def add_gram(self, j: int, positions: np.ndarray, gram: np.ndarray) -> None:
+        """Joint j's block products: ``gram`` = Z Zᵀ of Z = (its columns of Y at ``positions`` among the free
+        parameters, then y_j), summed over samples."""
+        k = positions.size
+        self.G[j][np.ix_(positions, positions)] += gram[:k, :k]
+        self.b[j][positions] += gram[:k, k]
+        self.yy[j] += gram[k, k]
+
+    def add_samples(self, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
+        """The robot file's residual (T, dof) and the range of motion of a block of samples."""
         self.before += (residual_before * residual_before).sum(axis=0)
-        self.samples += y.shape[0]
+        self.samples += q.shape[0]
         self.qd_abs_max = np.maximum(self.qd_abs_max, np.abs(qd).max(axis=0))
         self.q_min = np.minimum(self.q_min, q.min(axis=0))
         self.q_max = np.maximum(self.q_max, q.max(axis=0))
@@ -300,31 +300,35 @@ def accumulate(model: RobotModel, layout: Layout, chunks: Iterable, options, *, 
                progress: Callable[[int], None] | None = None) -> NormalEquations:
     """Normal equations over the torque chunks of one or more logs (:func:`rnecli.pipeline.torque_chunks`
     results, whose trajectory carries measured effort). ``options``: the run's TorqueOptions (gravity)."""
-    free = layout.free_index
-    fixed = np.flatnonzero(~layout.free)
-    theta_fixed = layout.theta_prior[fixed]
-    dof = model.dof
-    acc = NormalEquations(dof, free.size)
+    acc = NormalEquations(model.dof, layout.free_index.size)
     from threadpoolctl import threadpool_limits
 
-    # The products here are (4096 × P)ᵀ(4096 × P) with P ~ 100: too small for BLAS threads, which
+    # The products here are (P × 4096)(4096 × P) with P ~ 100: too small for BLAS threads, which
     # spin and, on a loaded machine, make each product tens of times slower.
     with threadpool_limits(limits=1, user_api="blas"):
-        _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress)
+        _accumulate(model, layout, chunks, options, acc, source, progress)
     if acc.samples == 0:
         raise InputError(source, None, "no samples")
     return acc
 
 
-def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress) -> None:
-    dof = model.dof
+def _accumulate(model, layout, chunks, options, acc, source, progress) -> None:
+    dof, n, free = model.dof, model.n_joints, layout.free_index
+    friction = layout.n_std > 10 * n
     nonzero = structural_pattern(model, layout, options.gravity)
     position = np.full(layout.theta_prior.size, -1)
     position[free] = np.arange(free.size)
-    pattern = []
+    prior = layout.theta_prior
+    # Per joint: its structurally non-zero free columns of Y (a joint sees only the bodies of its subtree,
+    # so its products are much smaller than P × P), whether it has an offset, and its fixed columns.
+    rows = []
     for j in range(dof):
         columns = np.flatnonzero(nonzero[j] & layout.free)
-        pattern.append((columns, position[columns]))
+        standard = columns[columns < layout.n_std]
+        held = np.flatnonzero(nonzero[j, :layout.n_std] & ~layout.free[:layout.n_std])
+        rows.append((standard, bool((columns >= layout.n_std).any()), position[columns], held, prior[held]))
+    sums = [np.zeros((r[2].size + 1, r[2].size + 1)) for r in rows]
+    buffer = np.zeros((n, layout.n_std, REGRESSOR_BLOCK))  # zeros stay zeros: see regressor_rows_full
     for chunk in chunks:
         traj = chunk.trajectory
         if traj.effort is None or not np.all(np.isfinite(traj.effort)):
@@ -333,16 +337,26 @@ def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, s
         acc.add_acceleration(traj.acceleration)
         for start in range(0, traj.n_samples, REGRESSOR_BLOCK):
             stop = min(start + REGRESSOR_BLOCK, traj.n_samples)
+            T = stop - start
             q, qd, qdd = (a[start:stop] for a in (traj.position, traj.velocity, traj.acceleration))
-            Y = regressor(model, q, qd, qdd, gravity=options.gravity, friction=layout.n_std > 10 * model.n_joints)
-            if layout.theta_prior.size > layout.n_std:
-                Y = np.concatenate([Y, np.broadcast_to(np.eye(dof), (stop - start, dof, dof))], axis=2)
-            y = traj.effort[start:stop] - known_torque(model, qdd)
-            if fixed.size:
-                y = y - Y[:, :, fixed] @ theta_fixed
-            acc.add(Y, y, traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd, pattern)
+            Y = regressor_rows(model, q, qd, qdd, gravity=options.gravity, friction=friction,
+                               out=buffer[:, :, :T])  # (dof, P, T)
+            y = (traj.effort[start:stop] - known_torque(model, qdd)).T  # (dof, T)
+            for j, (standard, offset, _, held, theta_held) in enumerate(rows):
+                # Z = (Y_j's columns; 1 for the offset; y_j), and one BLAS product Z Zᵀ gives this block's
+                # Σ Y_jᵀY_j, Σ Y_jᵀ y_j and Σ y_j² at once (numpy's A @ A.T is a symmetric rank-k update)
+                Z = np.empty((standard.size + offset + 1, T))
+                Yj = Y[j]
+                Z[:standard.size] = Yj[standard]
+                if offset:
+                    Z[standard.size] = 1.0
+                Z[-1] = y[j] - theta_held @ Yj[held] if held.size else y[j]
+                sums[j] += Z @ Z.T
+            acc.add_samples(traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd)
         if progress is not None:
             progress(traj.n_samples)
+    for j, r in enumerate(rows):
+        acc.add_gram(j, r[2], sums[j])
 
 
 def _generic_regressor(model: RobotModel, layout: Layout, gravity, seed: int = 0) -> np.ndarray:

@@ -27,7 +27,6 @@ import numpy as np
 
 from ..defaults import GRAVITY
 from ..model import RobotModel
-from .kinematics import cross_rows, mat_t_vec
 from .mimic import expand_mimic, reduce_mimic
 
 #: Names of a body's ten inertial parameters, in the order of (R.1).
@@ -82,159 +81,172 @@ def model_parameters(model: RobotModel, friction: bool = True) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _linear_inertia(w: np.ndarray) -> np.ndarray:
-    """(T, 3, 6) L(w) with I w = L(w) (I_xx, I_xy, I_yy, I_xz, I_yz, I_zz) (R.3)."""
-    T = w.shape[0]
-    out = np.zeros((T, 3, 6))
-    out[:, 0, 0] = w[:, 0]
-    out[:, 0, 1] = w[:, 1]
-    out[:, 0, 3] = w[:, 2]
-    out[:, 1, 1] = w[:, 0]
-    out[:, 1, 2] = w[:, 1]
-    out[:, 1, 4] = w[:, 2]
-    out[:, 2, 3] = w[:, 0]
-    out[:, 2, 4] = w[:, 1]
-    out[:, 2, 5] = w[:, 2]
+# ---- the time-last evaluation (the hot path) ----------------------------------------------------------
+#
+# Every per-sample quantity is stored with time last, (…, 3, T): one numpy operation then works on whole
+# contiguous rows of T samples, where the (T, 3, 3) layout spends its time in tiny matrix products. The
+# rows of Y come out as (joint, parameter, T), so that the normal equations of a joint are one BLAS product
+# of its rows with themselves (see :mod:`rnecli.identify`).
+
+
+def _rt(R: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Rᵀ v for R (3, 3, T) and v (…, 3, T), into ``out`` (not ``v``) if given."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(v.shape, R.shape[1:]))
+    for b in range(3):
+        o = out[..., b, :]
+        np.multiply(R[0, b], v[..., 0, :], out=o)
+        o += R[1, b] * v[..., 1, :]
+        o += R[2, b] * v[..., 2, :]
     return out
 
 
-def _skew_rows(v: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) [v]× for (T, 3) v."""
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """a × b along axis −2 of (…, 3, T) arrays (broadcasting), into ``out`` (neither a nor b) if given."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        o = out[..., k, :]
+        np.multiply(a[..., i, :], b[..., j, :], out=o)
+        o -= a[..., j, :] * b[..., i, :]
     return out
 
 
-def body_wrench_regressor(w: np.ndarray, wd: np.ndarray, acc: np.ndarray) -> np.ndarray:
-    """(T, 6, 10): the body's wrench about its origin, force rows first, as a linear map of (R.1),
-    from its angular velocity ``w``, angular acceleration ``wd`` and origin acceleration ``acc``
-    (gravity included), all (T, 3) in body coordinates:
-
-        f = m·a + ω̇ × h + ω × (ω × h),   n = I_o ω̇ + ω × (I_o ω) + h × a      (R.2)
-    """
-    T = w.shape[0]
-    A = np.zeros((T, 6, 10))
-    A[:, 0:3, 0] = acc  # f ∋ m a
-    Sw = _skew_rows(w)
-    A[:, 0:3, 1:4] = _skew_rows(wd) + Sw @ Sw  # f ∋ (ω̇× + ω×ω×) h
-    A[:, 3:6, 1:4] = -_skew_rows(acc)  # n ∋ h × a = −a × h
-    A[:, 3:6, 4:10] = _linear_inertia(wd) + Sw @ _linear_inertia(w)  # (R.3)
-    return A
-
-
-_MOMENT_FIRST = np.array([3, 4, 5, 0, 1, 2])
-
-
-def _cross_rows_b(a: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(T, k, 3) a × p for (T, k, 3) a and (T, 3) p."""
-    out = np.empty_like(a)
-    p0, p1, p2 = p[:, 0, None], p[:, 1, None], p[:, 2, None]
-    out[..., 0] = a[..., 1] * p2 - a[..., 2] * p1
-    out[..., 1] = a[..., 2] * p0 - a[..., 0] * p2
-    out[..., 2] = a[..., 0] * p1 - a[..., 1] * p0
+def _dot(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """a · b along axis −2 of (…, 3, T) arrays."""
+    out = np.multiply(a[..., 0, :], b[..., 0, :], out=out)
+    out += a[..., 1, :] * b[..., 1, :]
+    out += a[..., 2, :] * b[..., 2, :]
     return out
 
 
-def body_kinematics(model: RobotModel, q_full, qd_full, qdd_full, gravity=GRAVITY):
-    """Every body's ω, ω̇ and origin acceleration (gravity as the base's upward acceleration), (T, n, 3)
-    each in body coordinates, by the forward recursion (3.13), (3.14), (3.18) with each joint's motion
-    subspace S = (s_ω, s_v) (:meth:`rnecli.joints.JointKind.motion_subspace`):
+#: uᵀ I v = Σ_ab I_ab u_a v_b for symmetric I: per inertia parameter of (R.1), its (a, b) terms
+_INERTIA_TERMS = (((0, 0),), ((0, 1), (1, 0)), ((1, 1),), ((0, 2), (2, 0)), ((1, 2), (2, 1)), ((2, 2),))
 
-        ω = Rᵀω_p + s_ω q̇,   ω̇ = Rᵀω̇_p + s_ω q̈ + (Rᵀω_p) × s_ω q̇,
-        a = Rᵀ(a_p + ω̇_p × p + ω_p × (ω_p × p)) + s_v q̈ + 2 (Rᵀω_p) × s_v q̇      (R.4)
 
-    Also returns each body's pose in its parent, rotation (T, n, 3, 3) and translation (T, n, 3)."""
+def _body_columns(s_w: np.ndarray, s_v: np.ndarray, w: np.ndarray, wd: np.ndarray, a: np.ndarray,
+                  out: np.ndarray) -> None:
+    """Into ``out`` (K, 10, T): the ten columns of one body in the rows of K joints whose motion subspaces,
+    in the body's coordinates, are ``s_w``, ``s_v`` (K, 3, T); the body's ω, ω̇ and origin acceleration
+    ``w``, ``wd``, ``a`` (3, T). Each parameter's coefficient in sᵀ(f, n) of (R.2), written out (R.9)."""
+    _dot(s_v, a, out=out[:, 0])  # m: s_v · a
+    # h: s_v·(ω̇ × h) + s_v·(ω × (ω × h)) + s_ω·(h × a) = h · (s_v × ω̇ + ω × (ω × s_v) + a × s_ω),
+    # with ω × (ω × s) = ω (ω·s) − s |ω|²
+    h = out[:, 1:4]
+    _cross(s_v, wd, out=h)
+    h += _cross(a, s_w)
+    h += w * _dot(w, s_v)[:, None]
+    h -= s_v * _dot(w, w)
+    # I_o: s_ωᵀ (I ω̇ + ω × I ω) = s_ωᵀ I ω̇ + (s_ω × ω)ᵀ I ω
+    pairs = ((s_w, wd), (_cross(s_w, w), w))
+    for k, terms in enumerate(_INERTIA_TERMS):
+        o = out[:, 4 + k]
+        first = True
+        for u, v in pairs:
+            for i, j in terms:
+                if first:
+                    np.multiply(u[:, i], v[j], out=o)
+                    first = False
+                else:
+                    o += u[:, i] * v[j]
+
+
+def regressor_rows_full(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=GRAVITY, friction: bool = True,
+                        out: np.ndarray | None = None) -> np.ndarray:
+    """Y on all moving joints, time last: (n, P, T), P = 10 n (+ 2 n friction), from (T, n) q, q̇, q̈.
+    ``out``: an (n, P, T) buffer to fill, zeros or this function's result for the same model (only the
+    entries that are not structurally zero are written: a block loop need not clear it each time)."""
     q_full = np.asarray(q_full, float)
     T, n = q_full.shape
+    qd = np.ascontiguousarray(np.asarray(qd_full, float).T)  # (n, T)
+    qdd = np.ascontiguousarray(np.asarray(qdd_full, float).T)
     g = np.asarray(gravity, float)
-    w = np.empty((T, n, 3))
-    wd = np.empty((T, n, 3))
-    acc = np.empty((T, n, 3))
-    rotation = np.empty((T, n, 3, 3))
-    translation = np.empty((T, n, 3))
+    P = 10 * n + (2 * n if friction else 0)
+    Y = np.zeros((n, P, T)) if out is None else out
     kinds = model.kinds
+    w_all = np.empty((n, 3, T))
+    wd_all = np.empty((n, 3, T))
+    a_all = np.empty((n, 3, T))
+    motion: dict[int, tuple[list[int], np.ndarray, np.ndarray]] = {}
     for i in model.forward_order:
         kind = kinds[i]
         R, p = kind.placement(model.joint_rotation[i], model.joint_translation[i], model.axis[i], q_full[:, i])
-        rotation[:, i] = R
-        translation[:, i] = p
-        R = rotation[:, i]
-        p = translation[:, i]
+        R = np.ascontiguousarray(np.broadcast_to(R, (T, 3, 3)).transpose(1, 2, 0))  # (3, 3, T)
+        p = np.ascontiguousarray(np.broadcast_to(p, (T, 3)).T)  # (3, T)
         S = kind.motion_subspace(model.axis[i])[:, 0]
-        s_w, s_v = S[:3], S[3:]
+        s_w, s_v = S[:3, None], S[3:, None]
         parent = model.parent[i]
-        qd = qd_full[:, i, None]
-        qdd = qdd_full[:, i, None]
+        # (R.4), time last
         if parent < 0:  # base: ω_0 = ω̇_0 = 0, v̇_0 = −g
-            w_in = np.zeros((T, 3))
-            wd_in = np.zeros((T, 3))
-            a_in = mat_t_vec(R, np.broadcast_to(-g, (T, 3)))
+            w_in = np.zeros((3, T))
+            wd_in = np.zeros((3, T))
+            a_in = _rt(R, np.broadcast_to(-g[:, None], (3, T)))
         else:
-            w_p, wd_p = w[:, parent], wd[:, parent]
-            w_in = mat_t_vec(R, w_p)
-            wd_in = mat_t_vec(R, wd_p)
-            a_in = mat_t_vec(R, acc[:, parent] + cross_rows(wd_p, p) + cross_rows(w_p, cross_rows(w_p, p)))
-        w[:, i] = w_in + s_w * qd
-        wd[:, i] = wd_in + s_w * qdd + cross_rows(w_in, s_w * qd)
-        acc[:, i] = a_in + s_v * qdd + 2.0 * cross_rows(w_in, s_v * qd)
-    return w, wd, acc, rotation, translation
+            w_p, wd_p = w_all[parent], wd_all[parent]
+            w_in = _rt(R, w_p)
+            wd_in = _rt(R, wd_p)
+            a_in = _rt(R, a_all[parent] + _cross(wd_p, p) + _cross(w_p, _cross(w_p, p)))
+        w_all[i] = w_in + s_w * qd[i]
+        wd_all[i] = wd_in + s_w * qdd[i] + _cross(w_in, s_w * qd[i])
+        a_all[i] = a_in + s_v * qdd[i] + 2.0 * _cross(w_in, s_v * qd[i])
+        # (R.5) by duality: each ancestor's motion subspace carried down to body i's coordinates,
+        # ω ← Rᵀω, v ← Rᵀ(v + ω × p), so that its row of Y is a dot product in body i's frame
+        if parent < 0:
+            chain = [i]
+            M_w = np.broadcast_to(s_w, (1, 3, T))
+            M_v = np.broadcast_to(s_v, (1, 3, T))
+        else:
+            up, Mw_p, Mv_p = motion[parent]
+            k = len(up)
+            M_w = np.empty((k + 1, 3, T))
+            M_v = np.empty((k + 1, 3, T))
+            M_w[:k] = _rt(R, Mw_p)
+            M_v[:k] = _rt(R, Mv_p + _cross(Mw_p, p))
+            M_w[k] = s_w
+            M_v[k] = s_v
+            chain = up + [i]
+        motion[i] = (chain, M_w, M_v)
+        rows = np.asarray(chain)
+        if rows[-1] - rows[0] + 1 == rows.size and np.all(np.diff(rows) == 1):  # a chain: write in place
+            _body_columns(M_w, M_v, w_all[i], wd_all[i], a_all[i], Y[rows[0]:rows[-1] + 1, 10 * i:10 * i + 10])
+        else:
+            columns = np.empty((rows.size, 10, T))
+            _body_columns(M_w, M_v, w_all[i], wd_all[i], a_all[i], columns)
+            Y[rows, 10 * i:10 * i + 10] = columns
+    if friction:
+        idx = np.arange(n)
+        Y[idx, 10 * n + idx] = qd  # (R.6) viscous b q̇
+        Y[idx, 11 * n + idx] = np.sign(qd)  # Coulomb c sign(q̇)
+    return Y
+
+
+def regressor_rows(model: RobotModel, q, qd, qdd, *, gravity=GRAVITY, friction: bool = True,
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """The regressor of the independent joints, time last: (dof, P, T) (:func:`regressor` transposed; the
+    layout :mod:`rnecli.identify` accumulates from). ``out``: see :func:`regressor_rows_full`."""
+    q_full = expand_mimic(model, q)
+    qd_full = expand_mimic(model, qd, derivative=True)
+    qdd_full = expand_mimic(model, qdd, derivative=True)
+    Y = regressor_rows_full(model, q_full, qd_full, qdd_full, gravity=gravity, friction=friction, out=out)
+    if model.independent.size == model.n_joints:
+        return Y
+    # reduce_mimic takes joints on axis 1: (P, n, T) in, (P, dof, T) out
+    return reduce_mimic(model, Y.transpose(1, 0, 2)).transpose(1, 0, 2)
 
 
 def regressor_full(model: RobotModel, q_full, qd_full, qdd_full, *, gravity=GRAVITY, friction: bool = True
                    ) -> np.ndarray:
     """Y (T, n, P) on all moving joints (mimic joints as if independent), P = 10 n (+ 2 n friction)."""
-    q_full = np.asarray(q_full, float)
-    qd_full = np.asarray(qd_full, float)
-    qdd_full = np.asarray(qdd_full, float)
-    T, n = q_full.shape
-    w, wd, acc, rotation, translation = body_kinematics(model, q_full, qd_full, qdd_full, gravity)
-    P = 10 * n + (2 * n if friction else 0)
-    Y = np.zeros((T, n, P))
-    kinds = model.kinds
-    # (R.5) by duality: τ_i ∋ (power of body j's wrench along joint i's motion), which is the same in any
-    # frame. Rather than carrying each body's (6 × 10) wrench map up to every ancestor, carry each
-    # ancestor's motion subspace S_i (a 6-vector) down to body j: ω ← Rᵀω, v ← Rᵀ(v + ω × p).
-    motion: dict[int, tuple[list[int], np.ndarray]] = {}
-    for j in model.forward_order:
-        s = kinds[j].motion_subspace(model.axis[j])[:, 0]
-        parent = model.parent[j]
-        if parent < 0:
-            chain, M = [j], np.broadcast_to(s, (T, 1, 6))
-        else:
-            up, Mp = motion[parent]
-            R, p = rotation[:, j], translation[:, j]
-            k = len(up)
-            M = np.empty((T, k + 1, 6))
-            w_p, v_p = Mp[:, :, :3], Mp[:, :, 3:]
-            # rows are vectors: (Rᵀ x)ᵀ = xᵀ R, one batched product per body (small ones in numpy's
-            # matmul are far faster than broadcasting over axes of length 3)
-            M[:, :k, :3] = w_p @ R
-            M[:, :k, 3:] = (v_p + _cross_rows_b(w_p, p)) @ R
-            M[:, k] = s
-            chain = up + [j]
-        motion[j] = (chain, M)
-        A = body_wrench_regressor(w[:, j], wd[:, j], acc[:, j])  # rows f (0:3), n (3:6), body j's frame
-        # τ = ωᵀ n + vᵀ f: the wrench map's rows taken moment first, to match (ω, v)
-        Y[:, chain, 10 * j:10 * j + 10] = M @ A[:, _MOMENT_FIRST]
-    if friction:
-        idx = np.arange(n)
-        Y[:, idx, 10 * n + idx] = qd_full  # (R.6) viscous b q̇
-        Y[:, idx, 11 * n + idx] = np.sign(qd_full)  # Coulomb c sign(q̇)
-    return Y
+    return regressor_rows_full(model, q_full, qd_full, qdd_full, gravity=gravity, friction=friction).transpose(2, 0, 1)
 
 
 def regressor(model: RobotModel, q, qd, qdd, *, gravity=GRAVITY, friction: bool = True) -> np.ndarray:
     """The joint-torque regressor Y (T, dof, P) of the independent joints at (T, dof) q, q̇, q̈:
     τ = Y θ + :func:`known_torque`, θ in the order of :func:`parameter_names` ((R.1) per body, then
     damping and Coulomb friction per moving joint). Mimic joints: expanded, and Y's rows reduced
-    onto their masters by virtual work, τ_master += k τ_mimic."""
-    q_full = expand_mimic(model, q)
-    qd_full = expand_mimic(model, qd, derivative=True)
-    qdd_full = expand_mimic(model, qdd, derivative=True)
-    Y = regressor_full(model, q_full, qd_full, qdd_full, gravity=gravity, friction=friction)
-    return reduce_mimic(model, Y)  # (T, n, P): the rows reduced as torques are, parameter by parameter
+    onto their masters by virtual work, τ_master += k τ_mimic. A (T, dof, P) view of
+    :func:`regressor_rows`."""
+    return regressor_rows(model, q, qd, qdd, gravity=gravity, friction=friction).transpose(2, 0, 1)
 
 
 def known_torque(model: RobotModel, qdd) -> np.ndarray:
@@ -243,6 +255,6 @@ def known_torque(model: RobotModel, qdd) -> np.ndarray:
     return reduce_mimic(model, model.armature * qdd_full)
 
 
-__all__ = ["FRICTION_NAMES", "INERTIAL_NAMES", "body_kinematics", "body_parameters", "body_wrench_regressor",
-           "inertial_from_parameters", "known_torque", "model_parameters", "parameter_names", "regressor",
-           "regressor_full"]
+__all__ = ["FRICTION_NAMES", "INERTIAL_NAMES", "body_parameters", "inertial_from_parameters", "known_torque",
+           "model_parameters", "parameter_names", "regressor", "regressor_full", "regressor_rows",
+           "regressor_rows_full"]
