@@ -16,10 +16,10 @@ The steps, all on the normal equations, so memory does not grow with the logs:
    are linear combinations of them: β = θ_B + K θ_D.
 4. Least squares on β (the fit; its covariance G_BB⁻¹ gives each base parameter's standard deviation).
 5. Physically consistent standard parameters: minimise the same weighted residual (plus a tiny pull
-   towards the robot file's values, which fixes the directions the data cannot see) over bodies
-   parameterised by the log-Cholesky factor of their pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]]
-   = U Uᵀ, so every body has m > 0, a positive definite inertia satisfying the triangle inequality
-   (J ≻ 0); friction is kept ≥ 0. Solved with scipy's ``least_squares``.
+   towards the robot file's values, which fixes the directions the data cannot see) over bodies whose
+   pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]] is positive definite, so every body has m > 0,
+   a positive definite inertia satisfying the triangle inequality; friction is kept ≥ 0. A convex
+   problem, solved by the barrier method (Newton's method, numpy only).
 
 Rank-deficient data (a joint that never moves, a log too short) is an :class:`InputError` naming
 what the logs cannot identify, never a silent wrong answer.
@@ -43,8 +43,6 @@ from .model import RobotModel
 
 #: samples per regressor evaluation: Y is (T, dof, P) floats, so this bounds the working memory
 REGRESSOR_BLOCK = 4096
-#: Levenberg–Marquardt evaluations per start of the consistent projection (it plateaus well before)
-MAX_EVALUATIONS = 600
 #: q̈ noise, relative to q̈'s RMS, above which the result is called doubtful
 ACCELERATION_NOISE_WARNING = 0.05
 
@@ -412,31 +410,36 @@ def _solve_base(G, b, base: BaseParameters) -> np.ndarray:
     return theta
 
 
-def _upper_cholesky(J: np.ndarray) -> np.ndarray:
-    """U upper triangular with J = U Uᵀ (J symmetric positive definite)."""
-    flip = J[::-1, ::-1]
-    L = np.linalg.cholesky(flip)
-    return L[::-1, ::-1]
+def _pseudo_inertia_basis() -> np.ndarray:
+    """(10, 4, 4): E_k = ∂J/∂θ_k, the pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]] (R.7) being linear
+    in a body's parameters θ_b (R.1)."""
+    E = np.zeros((10, 4, 4))
+    E[0, 3, 3] = 1.0
+    for k in range(3):
+        E[1 + k, k, 3] = E[1 + k, 3, k] = 1.0
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
+        if i == j:
+            E[4 + k, :3, :3] += 0.5 * np.eye(3)
+            E[4 + k, i, i] -= 1.0
+        else:
+            E[4 + k, i, j] = E[4 + k, j, i] = -1.0
+    return E
+
+
+_PSEUDO_INERTIA = _pseudo_inertia_basis()
 
 
 def _pseudo_inertia(theta10: np.ndarray) -> np.ndarray:
-    m, h = theta10[0], theta10[1:4]
-    xx, xy, yy, xz, yz, zz = theta10[4:]
-    Io = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
-    J = np.zeros((4, 4))
-    J[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
-    J[:3, 3] = J[3, :3] = h
-    J[3, 3] = m
-    return J
+    """J (…, 4, 4) (R.7) of (…, 10) parameters."""
+    return np.einsum("...k,kij->...ij", theta10, _PSEUDO_INERTIA)
 
 
 def _from_pseudo_inertia(J: np.ndarray) -> np.ndarray:
-    Sigma = J[:3, :3]
-    Io = np.trace(Sigma) * np.eye(3) - Sigma
-    return np.array([J[3, 3], J[0, 3], J[1, 3], J[2, 3], Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]])
-
-
-_TRIU = np.triu_indices(4)
+    """(…, 10) parameters (R.1) of pseudo-inertias J (…, 4, 4): m = J₃₃, h = J_{:3,3}, I_o = tr(Σ) 1 − Σ."""
+    sigma = J[..., :3, :3]
+    io = np.trace(sigma, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - sigma
+    return np.stack([J[..., 3, 3], J[..., 0, 3], J[..., 1, 3], J[..., 2, 3], io[..., 0, 0], io[..., 0, 1],
+                     io[..., 1, 1], io[..., 0, 2], io[..., 1, 2], io[..., 2, 2]], axis=-1)
 
 
 def _is_consistent(theta10: np.ndarray, margin: float = 1e-9) -> bool:
@@ -445,108 +448,104 @@ def _is_consistent(theta10: np.ndarray, margin: float = 1e-9) -> bool:
     return bool(s.min() > margin * max(s.max(), 1e-300))
 
 
-def _log_cholesky(theta10: np.ndarray) -> np.ndarray:
-    """10 numbers: the log of U's diagonal and its off-diagonal entries, J = U Uᵀ; a J that is not
-    positive definite is first moved to the nearest one with eigenvalues ≥ a small fraction of its largest."""
-    J = _pseudo_inertia(theta10)
-    s, V = np.linalg.eigh(J)
-    floor = max(s.max(), 1e-9) * 1e-6
-    if s.min() < floor:
-        J = (V * np.maximum(s, floor)) @ V.T
-    U = _upper_cholesky(J)
-    phi = U[_TRIU].copy()
-    diagonal = _TRIU[0] == _TRIU[1]
-    phi[diagonal] = np.log(phi[diagonal])
-    return phi
-
-
-def _from_log_cholesky(phi: np.ndarray, jacobian: bool = False):
-    """θ_b (10,) from the log-Cholesky numbers; with ``jacobian``, also dθ_b/dφ (10, 10)."""
-    U = np.zeros((4, 4))
-    values = phi.copy()
-    diagonal = _TRIU[0] == _TRIU[1]
-    values[diagonal] = np.exp(np.minimum(values[diagonal], 50.0))  # a step that far out only needs to be finite
-    U[_TRIU] = values
-    theta = _from_pseudo_inertia(U @ U.T)
-    if not jacobian:
-        return theta
-    D = np.empty((10, 10))
-    for k, (a, c) in enumerate(zip(*_TRIU)):
-        dU = np.zeros((4, 4))
-        dU[a, c] = values[k] if a == c else 1.0  # d exp(φ)/dφ = exp(φ)
-        dJ = dU @ U.T + U @ dU.T
-        D[:, k] = _from_pseudo_inertia(dJ)
-    return theta, D
+#: duality gap of the consistent fit at which it stops, in units of the weighted χ² (so a noise σ² of one
+#: sample): the cost is then within that of the constrained optimum, far below anything the noise moves
+CONSISTENT_GAP = 1e-6
 
 
 def consistent_parameters(G, b, prior, layout: Layout, prior_weight: float) -> np.ndarray:
-    """Free θ minimising θᵀGθ − 2bᵀθ + w Σ D_k² (θ_k − prior_k)² with every free body physically
-    consistent (log-Cholesky, see the module docstring) and friction ≥ 0."""
-    from scipy.optimize import least_squares
+    """Free θ minimising θᵀGθ − 2bᵀθ + w Σ D_k² (θ_k − prior_k)² (R.8) with every free body physically
+    consistent, J_b(θ) ≻ 0 (R.7), and friction ≥ 0.
 
+    The problem is convex (a quadratic over linear matrix inequalities), so it is solved as such: by the
+    barrier method (R.10) — Newton's method on t·F(θ) − Σ_b log det J_b(θ) − Σ log θ_friction for t growing
+    tenfold until the duality gap (4 per body + 1 per friction parameter) / t is below
+    :data:`CONSISTENT_GAP`. Every iterate is strictly consistent; it converges to the optimum also when
+    that lies on the boundary (a body at the triangle inequality), where a log-Cholesky parameterisation
+    only creeps towards it."""
     free = layout.free_index
     position = {int(k): i for i, k in enumerate(free)}
-    body_slices = [np.array([position[10 * bb + k] for k in range(10)]) for bb in layout.bodies]
-    in_body = np.zeros(free.size, dtype=bool)
-    for sl in body_slices:
-        in_body[sl] = True
-    other = np.flatnonzero(~in_body)
-    s, V = np.linalg.eigh(G)
-    keep = s > 1e-14 * max(s.max(), 1e-300)
-    root = np.sqrt(s[keep])
-    A = root[:, None] * V[:, keep].T  # A θ − c has |·|² = θᵀGθ − 2bᵀθ + const
-    c = (V[:, keep].T @ b) / root
+    bodies = np.array([[position[10 * bb + k] for k in range(10)] for bb in layout.bodies], dtype=int).reshape(-1, 10)
+    positive = np.array([position[int(k)] for k in layout.friction_columns if int(k) in position], dtype=int)
     diag = np.diag(G)
-    D = np.sqrt(diag + 1e-3 * max(diag.mean(), 1e-300)) * math.sqrt(prior_weight)
-    nb = 10 * len(body_slices)
-    # Friction ≥ 0 as the square of a free number, so that the problem has no bounds and Levenberg–
-    # Marquardt (MINPACK) solves it; a log-Cholesky body needs no bound at all.
-    squared = np.isin(free[other], layout.friction_columns)
+    D2 = (diag + 1e-3 * max(diag.mean(), 1e-300)) * prior_weight
+    H = G + np.diag(D2)  # F(θ) = ½ θᵀHθ − gᵀθ is (R.8) halved, up to a constant
+    g = b + D2 * prior
+    scale = np.sqrt(np.diag(H))  # Newton steps solved on the unit-diagonal H: it spans many decades
+    Hs = H / np.outer(scale, scale)
 
-    def unpack(x, jacobian=False):
-        theta = np.empty(free.size)
-        dtheta = np.zeros((free.size, x.size)) if jacobian else None
-        for k, sl in enumerate(body_slices):
-            if jacobian:
-                theta[sl], block = _from_log_cholesky(x[10 * k:10 * k + 10], True)
-                dtheta[np.ix_(sl, np.arange(10 * k, 10 * k + 10))] = block
+    def solve(matrix, vector):
+        return np.linalg.solve(matrix / np.outer(scale, scale), vector / scale) / scale
+
+    # The unconstrained minimum (the data's fit, the ill-determined directions pulled to the prior): the
+    # answer itself when it is consistent.
+    theta0 = np.linalg.solve(Hs, g / scale) / scale
+    if all(_is_consistent(theta0[sl]) for sl in bodies) and not np.any(theta0[positive] < 0):
+        return theta0
+    # A strictly consistent start: the prior, each body's J moved inside the cone if it is not (a link
+    # without mass in the file), friction at least one standard unit 1/√H_kk above zero.
+    theta = prior.copy()
+    if bodies.size:
+        s, V = np.linalg.eigh(_pseudo_inertia(theta[bodies]))
+        floor = np.maximum(s.max(axis=1, keepdims=True), 1e-3) * 1e-6
+        J = (V * np.maximum(s, floor)[:, None, :]) @ V.transpose(0, 2, 1)
+        theta[bodies] = _from_pseudo_inertia(J)
+    theta[positive] = np.maximum(theta[positive], 1.0 / scale[positive])
+    barriers = 4 * len(bodies) + positive.size
+
+    def objective(x):
+        return 0.5 * x @ H @ x - g @ x
+
+    def feasible(x) -> bool:
+        if positive.size and np.any(x[positive] <= 0):
+            return False
+        return not bodies.size or bool(np.all(np.linalg.eigvalsh(_pseudo_inertia(x[bodies]))[:, 0] > 0))
+
+    def log_det(x) -> float:
+        value = float(np.log(x[positive]).sum()) if positive.size else 0.0
+        if bodies.size:
+            value += float(np.linalg.slogdet(_pseudo_inertia(x[bodies]))[1].sum())
+        return value
+
+    gap0 = objective(theta) - objective(theta0)
+    t = barriers / max(gap0, CONSISTENT_GAP)
+    for _ in range(60):  # outer: t × 10 each time, from gap0 to CONSISTENT_GAP is at most ~20 of them
+        for _ in range(100):  # Newton's method on t F − log det (self-concordant: a few steps each)
+            residual = H @ theta - g
+            gradient = t * residual
+            hessian = t * H
+            if bodies.size:
+                M = np.linalg.inv(_pseudo_inertia(theta[bodies]))[:, None] @ _PSEUDO_INERTIA[None]  # (nb, 10, 4, 4)
+                gradient[bodies] -= np.trace(M, axis1=2, axis2=3)
+                block = np.einsum("bkij,blji->bkl", M, M)
+                hessian[bodies[:, :, None], bodies[:, None, :]] += block
+            if positive.size:
+                gradient[positive] -= 1.0 / theta[positive]
+                hessian[positive, positive] += 1.0 / theta[positive] ** 2
+            step = -solve(hessian, gradient)
+            decrement = -float(gradient @ step)
+            if not decrement > 1e-10:
+                break
+            # backtracking (Armijo), the change of t F − log det computed as a difference, not from two
+            # large values: t (s Δᵀr + ½ s² ΔᵀHΔ) − (log det(θ + sΔ) − log det θ)
+            along, curvature, here = float(step @ residual), float(step @ H @ step), log_det(theta)
+            s = 1.0
+            while s > 1e-12:
+                trial = theta + s * step
+                if feasible(trial):
+                    change = t * (s * along + 0.5 * s * s * curvature) - (log_det(trial) - here)
+                    if change <= -0.25 * s * decrement:
+                        break
+                s *= 0.5
             else:
-                theta[sl] = _from_log_cholesky(x[10 * k:10 * k + 10])
-        rest = x[nb:]
-        theta[other] = np.where(squared, rest * rest, rest)
-        if jacobian:
-            dtheta[other, nb + np.arange(other.size)] = np.where(squared, 2.0 * rest, 1.0)
-        return theta, dtheta
-
-    def residual(x):
-        theta, _ = unpack(x)
-        return np.concatenate([A @ theta - c, D * (theta - prior)])
-
-    def jac(x):
-        _, dtheta = unpack(x, True)
-        return np.concatenate([A @ dtheta, D[:, None] * dtheta])
-
-    # The unconstrained minimum of the same objective (the data's fit, the ill-determined directions
-    # pulled to the prior): the answer itself when it is consistent, else a start near it.
-    theta0 = np.linalg.solve(G + np.diag(D * D), b + D * D * prior)
-    if all(_is_consistent(theta0[sl]) for sl in body_slices) and not np.any(theta0[other][squared] < 0):
-        return theta0  # the fit closest to the prior is consistent already: nothing to project
-    # Two starts, the better optimum kept: the unconstrained fit (projected to consistent), and the
-    # prior (consistent by construction); the fit's start can be far off for a body the data barely sees.
-    best = None
-    for start_theta in (theta0, prior):
-        rest = start_theta[other]
-        rest = np.where(squared, np.sqrt(np.maximum(rest, 1e-6 * max(np.abs(rest).max(initial=0.0), 1e-3))), rest)
-        x0 = np.concatenate([_log_cholesky(start_theta[sl]) for sl in body_slices] + [rest])
-        # Tolerances: the data term is a χ² of ~samples·joints; 1e-10 of it is far below what noise moves.
-        solution = least_squares(residual, x0, jac=jac, method="lm", x_scale="jac", ftol=1e-10, xtol=1e-10,
-                                 gtol=1e-10, max_nfev=MAX_EVALUATIONS)
-        if np.isfinite(solution.cost) and (best is None or solution.cost < best.cost):
-            best = solution
-        if best is not None and best.status > 0:
-            break  # converged from the fit's side: the prior's start is not needed
-    assert best is not None
-    return unpack(best.x)[0]
+                break  # no progress possible at this t: rounding
+            theta = trial
+            if decrement < 1e-8:
+                break
+        if barriers / t <= CONSISTENT_GAP:
+            break
+        t *= 10.0
+    return theta
 
 
 def identify(model: RobotModel, fit: NormalEquations, layout: Layout, options: IdentifyOptions, gravity, *,
