@@ -529,14 +529,14 @@ def consistent_parameters(G, b, prior, layout: Layout, prior_weight: float) -> n
             # backtracking (Armijo), the change of t F − log det computed as a difference, not from two
             # large values: t (s Δᵀr + ½ s² ΔᵀHΔ) − (log det(θ + sΔ) − log det θ)
             along, curvature, here = float(step @ residual), float(step @ H @ step), log_det(theta)
-            s = 1.0
-            while s > 1e-12:
-                trial = theta + s * step
+            length = 1.0
+            while length > 1e-12:
+                trial = theta + length * step
                 if feasible(trial):
-                    change = t * (s * along + 0.5 * s * s * curvature) - (log_det(trial) - here)
-                    if change <= -0.25 * s * decrement:
+                    change = t * (length * along + 0.5 * length**2 * curvature) - (log_det(trial) - here)
+                    if change <= -0.25 * length * decrement:
                         break
-                s *= 0.5
+                length *= 0.5
             else:
                 break  # no progress possible at this t: rounding
             theta = trial
