@@ -57,8 +57,10 @@ IDENTIFY_POORLY_EXCITED = 0.1  # relative standard deviation above which a base 
 EXCITE_HARMONICS = 5
 EXCITE_PERIOD = 10.0  # s
 EXCITE_RATE = 100.0  # Hz
-EXCITE_STARTS = 8  # random starts of the condition-number optimisation
-EXCITE_ITERATIONS = 30  # L-BFGS-B iterations
+EXCITE_STARTS = 32  # random starts of the condition-number optimisation (the best two are optimised)
+EXCITE_ITERATIONS = 200  # L-BFGS-B iterations per optimised start (the time budget usually ends it first)
+EXCITE_BUDGET = 30.0  # s of condition-number optimisation
+EXCITE_RANDOM_DRAWS = 9  # random series whose median condition number is the baseline reported
 
 # ----- batch -----
 BATCH_OUTPUT_FORMATS = ("csv", "mcap", "parquet", "feather")

@@ -207,7 +207,10 @@ def base_parameters(G: np.ndarray, tolerance: float) -> BaseParameters:
     import scipy.linalg
 
     d = np.sqrt(np.diag(G))
-    live = d > 0
+    # a column of rounding noise (a structurally zero coefficient whose terms cancel to ~1e-16 of their
+    # size) must not pass for a direction once scaled to unit norm: dead below 1e-12 of the largest
+    live = d > 1e-12 * max(d.max(initial=0.0), 1e-300)
+    d = np.where(live, d, 0.0)
     scale = np.where(live, d, 1.0)
     Gn = G / np.outer(scale, scale)
     s, V = np.linalg.eigh(Gn)
@@ -374,8 +377,10 @@ def _generic_regressor(model: RobotModel, layout: Layout, gravity, seed: int = 0
 
 
 def structural_pattern(model: RobotModel, layout: Layout, gravity) -> np.ndarray:
-    """(dof, P) bool: the columns of each joint's row of Y that are not identically zero."""
-    return np.any(_generic_regressor(model, layout, gravity) != 0.0, axis=0)
+    """(dof, P) bool: the columns of each joint's row of Y that are not identically zero (nor rounding noise:
+    a coefficient whose terms cancel exactly in the algebra leaves ~1e-16 of their size)."""
+    Y = np.abs(_generic_regressor(model, layout, gravity))
+    return np.any(Y > 1e-12 * max(float(Y.max()), 1e-300), axis=0)
 
 
 def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float, seed: int = 0) -> int:

@@ -22,15 +22,22 @@ def excite_command(ctx, robot, output, quiet, params, **_):
 
     Each joint follows a periodic finite Fourier series (--harmonics, --period), starting and ending
     at rest at --pose, within the position limits, the velocity limits (× --velocity-scale) and the
-    acceleration limits (--params 'acceleration', else --acceleration-limit) at every sample. The
+    acceleration limits (--params 'acceleration', else --acceleration-limit) at every sample; if
+    asked, within --torque-scale × the effort limits (torques by rnecli's own dynamics, a payload
+    from --params included) and with every link origin above --floor-height (+ --clearance). The
     series' coefficients minimise the condition number of the base-parameter regressor (columns
-    scaled to unit norm); the condition number achieved is printed, with that of a random Fourier
-    series under the same limits for comparison.
+    scaled to unit norm) within --budget seconds; the condition number achieved is printed, with the
+    median of random Fourier series scaled to the same limits for comparison.
+
+    A start pose that already violates a constraint is an error (nothing is written).
 
     \b
     Examples:
       rnecli excite arm.urdf -o excitation.csv --acceleration-limit 5 --duration 60
+      rnecli excite arm.urdf -o excitation.csv --acceleration-limit 5 --torque-scale 0.8 \\
+          --floor-height 0 --clearance 0.05 --params payload.toml
       rnecli torques arm.urdf excitation.csv -o torques.csv        # the torques it needs
+      rnecli identify arm.urdf logged_run.csv -o identified.toml   # after running it on the robot
     """
     import time
 
@@ -62,8 +69,11 @@ def excite_command(ctx, robot, output, quiet, params, **_):
             handle.write(text.encode())
     if not quiet:
         click.echo(f"rnecli: excitation of {len(names)} joints, {result.time[-1]:.6g} s at {options.rate:g} Hz, "
-                   f"{options.harmonics} harmonics: condition number {result.condition_number:.4g} (a random Fourier "
-                   f"series with the same limits: {result.random_condition_number:.4g}) in "
-                   f"{time.perf_counter() - started:.3g} s", err=True)
+                   f"{options.harmonics} harmonics: condition number {result.condition_number:.4g}; random Fourier "
+                   f"series under the same limits: {result.random_condition_number:.4g} (median of "
+                   f"{len(result.random_condition_numbers)}), "
+                   f"{result.random_condition_number / result.condition_number:.3g}× higher; amplitude set by the "
+                   f"{result.limited_by}; in {time.perf_counter() - started:.3g} s",
+                   err=True)
         if output != "-":
             click.echo(f"  wrote {output}", err=True)

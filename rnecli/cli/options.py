@@ -1119,6 +1119,10 @@ class Excite(OptionGroup):
     poses: tuple[str, ...] = ()
     velocity_scale: float = defaults.VELOCITY_SCALE
     acceleration_limit: float | None = None
+    torque_scale: float | None = None
+    floor_height: float | None = None
+    clearance: float = 0.0
+    budget: float = defaults.EXCITE_BUDGET
     changed: tuple[str, ...] = ()
 
     def settings(self):
@@ -1133,8 +1137,13 @@ class Excite(OptionGroup):
                 pose[name] = float(value)
             except ValueError:
                 raise click.BadParameter(f"expected JOINT=VALUE, got {item!r}", param_hint="--pose") from None
+        if "clearance" in self.changed and self.floor_height is None:
+            raise click.BadParameter("a clearance above what? give --floor-height too", param_hint="--clearance")
         return ExciteOptions(harmonics=self.harmonics, period=self.period, duration=self.duration, rate=self.rate,
-                             pose=pose, velocity_scale=self.velocity_scale, acceleration_limit=self.acceleration_limit)
+                             pose=pose, velocity_scale=self.velocity_scale, acceleration_limit=self.acceleration_limit,
+                             torque_limits=self.torque_scale is not None,
+                             torque_scale=1.0 if self.torque_scale is None else self.torque_scale,
+                             floor_height=self.floor_height, clearance=self.clearance, budget=self.budget)
 
 
 def excite_options() -> Decorator:
@@ -1152,4 +1161,17 @@ def excite_options() -> Decorator:
                           "joint's range]. Repeatable."),
         velocity_scale_option(),
         acceleration_limit_option(),
+        click.option("--torque-scale", type=_POSITIVE, default=None, metavar="FRACTION",
+                     help="Also keep every joint's torque/force within FRACTION × its effort limit (URDF/DH "
+                          "'effort', or --params 'effort') at every sample, computed by rnecli's inverse dynamics "
+                          "with gravity, friction and any --params payload; joints without an effort limit are "
+                          "free [default: no torque constraint]."),
+        click.option("--floor-height", type=FiniteFloat(), default=None, metavar="Z",
+                     help="Keep every link origin above the plane z = Z of the base frame, m (e.g. the floor or a "
+                          "table top), at every sample. Links fixed to the base do not move and are not checked."),
+        click.option("--clearance", type=FiniteFloatRange(0, None), default=0.0, show_default=True, metavar="D",
+                     help="With --floor-height: the least height of every link origin above that plane, m."),
+        click.option("--budget", type=_POSITIVE, default=defaults.EXCITE_BUDGET, show_default=True, metavar="SECONDS",
+                     help="Time for the condition-number optimisation (the best of many random starts, then "
+                          "L-BFGS); more gives a better conditioned trajectory, with diminishing returns."),
     )
