@@ -158,7 +158,7 @@ class _Constraints:
             effort = model.effort_limit[idx] * options.torque_scale
             limited = np.flatnonzero(np.isfinite(effort) & (effort > 0))
             if limited.size == 0:
-                raise InputError(model.source, "--torque-limits", "no joint has an effort limit (set 'effort' in "
+                raise InputError(model.source, "--torque-scale", "no joint has an effort limit (set 'effort' in "
                                  "the robot file or --params)")
             self.torque = (limited, effort[limited])
         self.floor = None
@@ -246,7 +246,7 @@ def _excite(model: RobotModel, options: ExciteOptions, gravity) -> Excitation:
         rest = np.zeros((1, dof))
         bad = constraints.first_violation(pose[None], rest, rest)
         if bad:
-            flag = "--torque-limits" if bad.startswith("joint") else "--floor-height"
+            flag = "--torque-scale" if bad.startswith("joint") else "--floor-height"
             raise InputError(None, flag, f"infeasible: at rest at the start pose, {bad} (change --pose, or relax "
                              "the limit)")
     series = _Series(dof, options.harmonics, options.period, options.rate)
@@ -340,7 +340,7 @@ def _excite(model: RobotModel, options: ExciteOptions, gravity) -> Excitation:
             s = low
             limited_by = "torque or floor constraints"
             if s < 1e-3 * s_kin:
-                raise InputError(None, "--torque-limits" if constraints.torque is not None else "--floor-height",
+                raise InputError(None, "--torque-scale" if constraints.torque is not None else "--floor-height",
                                  "infeasible: the constraints leave no room to move from the start pose")
         return pose + s * q, s * qd, s * qdd, s, limited_by
 

@@ -18,7 +18,7 @@ ARM = Path(__file__).resolve().parents[1] / "sample_data" / "arm7.urdf"
 def test_excitation_respects_limits_and_beats_a_random_series():
     model = load_robot(ARM)
     options = ExciteOptions(harmonics=4, period=6.0, duration=12.0, rate=50.0, acceleration_limit=4.0,
-                            velocity_scale=0.8, starts=4, iterations=15)
+                            velocity_scale=0.8, starts=4, iterations=15, budget=3.0)
     result = excite(model, options)
     assert check_limits(model, result, options) == []
     idx = model.independent
@@ -39,7 +39,8 @@ def test_excite_cli_output_is_a_trajectory_torques_reads(tmp_path):
     out = tmp_path / "excitation.csv"
     runner = CliRunner()
     result = runner.invoke(main, ["excite", str(ARM), "-o", str(out), "--harmonics", "3", "--period", "4",
-                                  "--rate", "25", "--acceleration-limit", "3", "--pose", "arm7_joint4=-1.5"])
+                                  "--rate", "25", "--acceleration-limit", "3", "--pose", "arm7_joint4=-1.5",
+                                  "--budget", "2"])
     assert result.exit_code == 0, result.output
     assert "condition number" in result.output
     torques = tmp_path / "torques.csv"
@@ -50,6 +51,6 @@ def test_excite_cli_output_is_a_trajectory_torques_reads(tmp_path):
 
 def test_a_pose_outside_the_range_is_refused(tmp_path):
     result = CliRunner().invoke(main, ["excite", str(ARM), "-o", str(tmp_path / "x.csv"), "--acceleration-limit",
-                                       "3", "--pose", "arm7_joint4=0.5"])
+                                       "3", "--pose", "arm7_joint4=0.5", "--budget", "1"])
     assert result.exit_code == 3 and "--pose arm7_joint4" in result.output
     assert not (tmp_path / "x.csv").exists()
