@@ -336,13 +336,19 @@ def _accumulate(model, layout, chunks, options, acc, source, progress) -> None:
             raise InputError(traj.source or source, "header", "identification needs measured effort: expected "
                              "'effort/<joint>' columns (MCAP: JointState effort) for every joint")
         acc.add_acceleration(traj.acceleration)
+        loads = [(w.link, np.broadcast_to(w.force, (traj.n_samples, 3)), np.broadcast_to(w.moment, (traj.n_samples, 3)))
+                 for w in options.external_wrenches]
+        loads += [(link, values[:, :3], values[:, 3:]) for link, values in traj.loads.items()]
         for start in range(0, traj.n_samples, REGRESSOR_BLOCK):
             stop = min(start + REGRESSOR_BLOCK, traj.n_samples)
             T = stop - start
             q, qd, qdd = (a[start:stop] for a in (traj.position, traj.velocity, traj.acceleration))
             Y = regressor_rows(model, q, qd, qdd, gravity=options.gravity, friction=friction,
                                out=buffer[:, :, :T])  # (dof, P, T)
-            y = (traj.effort[start:stop] - known_torque(model, qdd)).T  # (dof, T)
+            y = traj.effort[start:stop] - known_torque(model, qdd)
+            if loads:  # known loads, constant (--wrench) or logged: their joint torques are not in Y
+                y = y - load_torque(model, q, loads, start, stop, options.gravity)
+            y = y.T  # (dof, T)
             for j, (standard, offset, _, held, theta_held) in enumerate(rows):
                 # Z = (Y_j's columns; 1 for the offset; y_j), and one BLAS product Z Zᵀ gives this block's
                 # Σ Y_jᵀY_j, Σ Y_jᵀ y_j and Σ y_j² at once (numpy's A @ A.T is a symmetric rank-k update)
@@ -358,6 +364,18 @@ def _accumulate(model, layout, chunks, options, acc, source, progress) -> None:
             progress(traj.n_samples)
     for j, r in enumerate(rows):
         acc.add_gram(j, r[2], sums[j])
+
+
+def load_torque(model: RobotModel, q: np.ndarray, loads, start: int, stop: int, gravity) -> np.ndarray:
+    """(T, dof) the joint torques of external loads alone at q: (link, force (N, 3), moment (N, 3)) each,
+    samples ``start:stop``. The recursion is linear, so this is the inverse dynamics at rest, without
+    gravity or friction, under the loads (the same sign convention as every rnecli load)."""
+    from .dynamics import ExternalWrench, inverse_dynamics
+
+    zero = np.zeros_like(q)
+    wrenches = [ExternalWrench(link, force[start:stop], moment[start:stop]) for link, force, moment in loads]
+    return inverse_dynamics(model, q, zero, zero, gravity=(0.0, 0.0, 0.0), external_wrenches=wrenches,
+                            friction=False).tau
 
 
 def _generic_regressor(model: RobotModel, layout: Layout, gravity, seed: int = 0) -> np.ndarray:
@@ -707,11 +725,14 @@ def params_toml(result: IdentificationResult, *, robot: str | None = None) -> st
 
 def identify_logs(model: RobotModel, logs: Sequence[str], torque_options, options: IdentifyOptions = IdentifyOptions(),
                   *, validate: Sequence[str] = (), chunk_size: int = defaults.CHUNK_SAMPLES,
-                  progress: Callable[[int], None] | None = None, source: str | None = None) -> IdentificationResult:
+                  progress: Callable[[int], None] | None = None, source: str | None = None,
+                  reader_options: Callable[[str], dict] | None = None) -> IdentificationResult:
     """Identify ``model``'s parameters from the logs (CSV, MCAP) with measured effort, streaming.
 
     ``torque_options``: a :class:`~rnecli.pipeline.TorqueOptions` (gravity, derivatives, degrees,
-    held joints; its friction switch is the model's). ``validate``: held-out logs for the report."""
+    held joints, constant loads (subtracted, as logged loads are); its friction switch is the model's).
+    ``validate``: held-out logs for the report. ``reader_options``: a log's path → its reader's extra
+    keyword options (MCAP topics, a joint-name map, …; see :func:`rnecli.io.read_trajectory_chunks`)."""
     from .io import read_trajectory_chunks
     from .pipeline import torque_chunks
 
@@ -719,8 +740,10 @@ def identify_logs(model: RobotModel, logs: Sequence[str], torque_options, option
 
     def stream(paths):
         for path in paths:
+            extra = reader_options(str(path)) if reader_options is not None else {}
             chunks = read_trajectory_chunks(path, joint_names=model.independent_names,
-                                            hold=tuple(torque_options.default_position), chunk_rows=chunk_size)
+                                            hold=tuple(torque_options.default_position), chunk_rows=chunk_size,
+                                            **extra)
             yield from torque_chunks(model, chunks, torque_options)
 
     fit = accumulate(model, layout, stream(logs), torque_options, source=", ".join(map(str, logs)), progress=progress)

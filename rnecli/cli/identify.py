@@ -6,8 +6,9 @@ from __future__ import annotations
 import click
 
 from .common import refuse_overwriting, warn_model
-from .options import (Identify, Performance, TorqueModel, identify_options, output_option, performance_options,
-                      quiet_option, torque_model_options)
+from .options import (Identify, LogReading, McapInput, Performance, TorqueModel, flag, identify_options,
+                      log_reading_options, mcap_options, output_option, performance_options, quiet_option,
+                      torque_model_options)
 
 
 @click.command("identify")
@@ -18,6 +19,8 @@ from .options import (Identify, Performance, TorqueModel, identify_options, outp
                "friction. Use it as it is: rnecli torques ROBOT LOG --params FILE.")
 @identify_options()
 @torque_model_options(identify=True)
+@mcap_options(input_only=True)
+@log_reading_options()
 @quiet_option("Print no report table.")
 @performance_options()
 @click.pass_context
@@ -39,6 +42,8 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
     A log that leaves base parameters undetermined (a joint that never moves) is an error naming them.
 
     Logged positions alone: use --derive savgol --window N (q̈ from noisy positions needs smoothing).
+    Known loads (--wrench, --wrench-on, or wrench/<link>/… columns of a log) are subtracted from the
+    measured effort before the fit: they are not identified.
 
     \b
     Report (standard error; --report FILE.json): base-parameter count, condition number of the base
@@ -81,9 +86,11 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
         done[0] += samples
         click.echo(f"\rrnecli: identify: {done[0]} samples read", err=True, nl=False)
 
+    reader_options = log_reader_options(McapInput.from_params(ctx), LogReading.from_params(ctx),
+                                        [*logs, *settings.validate])
     result = identify_logs(model, logs, options, settings.settings(model_options.friction),
                            validate=settings.validate, chunk_size=performance.chunk_size,
-                           progress=progress if show else None, source=robot)
+                           progress=progress if show else None, source=robot, reader_options=reader_options)
     if show:
         click.echo("", err=True)
     write_text(output, params_toml(result, robot=base_name(robot)))
@@ -119,3 +126,24 @@ def print_identify_report(result, elapsed: float) -> None:
         shown = result.poorly_excited[:10]
         echo(f"  poorly excited (relative std > 10 %): {len(result.poorly_excited)} base parameter(s): "
              + "; ".join(shown) + (" …" if len(result.poorly_excited) > 10 else ""))
+
+
+def log_reader_options(mcap_in, log_reading, paths):
+    """A log's path → its reader's options: the MCAP ones for message logs (MCAP, bags), --map for all,
+    --time-unit for CSV; an MCAP option given where no log is a message log is a usage error."""
+    from ..io import is_message_log
+
+    if not any(is_message_log(p) for p in paths):
+        for name in McapInput.READER_FIELDS:
+            if name in mcap_in.changed:
+                raise click.BadParameter("only applies to .mcap and bag logs", param_hint=flag(name))
+    if log_reading.time_unit is not None and all(is_message_log(p) for p in paths):
+        raise click.BadParameter("only applies to CSV logs (bag and MCAP stamps are nanoseconds)",
+                                 param_hint="--time-unit")
+    mcap = mcap_in.reader_options(changed_only=True)  # only those given: the reader's defaults stay
+
+    def options(path: str) -> dict:
+        if is_message_log(path):  # --time-unit is for CSV logs (stamps of message logs are nanoseconds)
+            return {**mcap, **LogReading(joint_maps=log_reading.joint_maps).reader_options(path)}
+        return log_reading.reader_options(path)
+    return options

@@ -267,9 +267,10 @@ def torque_model_options(*, path: bool = False, identify: bool = False) -> Decor
         params = params_option("Parameter overrides and payloads (TOML); 'acceleration' per joint sets "
                                "acceleration limits.")
         return options(gravity, wrench, wrench_on, params, payload, payload_at, friction, degrees, default_position)
-    if identify:
-        return options(gravity, params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
-                                              "the prior, and the values of what is not identified."),
+    if identify:  # loads are known: subtracted from the measured effort before the fit
+        return options(gravity, wrench, wrench_on,
+                       params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
+                                     "the prior, and the values of what is not identified."),
                        friction, _identify_derive(), _savgol_window(), _savgol_order(), degrees,
                        default_position)
     wrenches = click.option("--wrenches", is_flag=True,
@@ -385,30 +386,33 @@ class McapOutput(OptionGroup):
     changed: tuple[str, ...] = ()
 
 
-def mcap_options(*, batch: bool = False) -> Decorator:
+def mcap_options(*, batch: bool = False, input_only: bool = False) -> Decorator:
     """The MCAP input and output options (:class:`McapInput`, :class:`McapOutput`), listed together
     as ``--help`` always has. ``batch``: a batch's (its inputs may mix formats; its results' format
-    is --output-format, so no --format and no --copy-input), with its own wording."""
+    is --output-format, so no --format and no --copy-input), with its own wording. ``input_only``:
+    the reader's options alone, worded for several inputs (``identify``)."""
     topic = click.option(
         "--topic", "topics", multiple=True, metavar="NAME",
         help="MCAP inputs: the JointState topic to read (default: the only one). Repeatable (as torques --topic)."
-        if batch else
+        if batch or input_only else
         "MCAP input: the JointState topic to read (default: the only one). Repeat to merge joints split over "
         "several topics (matched by time stamp).")
     time_source = click.option(
         "--time-source", type=click.Choice(defaults.TIME_SOURCES), default=defaults.TIME_SOURCE, show_default=True,
         help="MCAP inputs: sample times from header.stamp, the log time, or auto (as torques --time-source)."
-        if batch else
+        if batch or input_only else
         "MCAP input: sample times from header.stamp, the message log time, or auto (header.stamp when non-zero, "
         "else log time).")
     salvage = click.option(
         "--salvage", is_flag=True,
-        help="MCAP inputs cut off or damaged: use the messages before the damage (as torques --salvage)." if batch
-        else "MCAP input cut off or damaged: process the messages before the damage instead of failing.")
+        help="MCAP inputs cut off or damaged: use the messages before the damage (as torques --salvage)."
+        if batch or input_only else
+        "MCAP input cut off or damaged: process the messages before the damage instead of failing.")
     reorder_window = click.option(
         "--reorder-window", type=FiniteFloatRange(min=0), default=defaults.REORDER_WINDOW, show_default=True,
         metavar="SECONDS",
-        help="MCAP inputs: how far out of order messages may be (as torques --reorder-window)." if batch else
+        help="MCAP inputs: how far out of order messages may be (as torques --reorder-window)."
+        if batch or input_only else
              "MCAP input: messages are sorted by time within this much stamp time (memory grows with it); one "
              "later than that is an error.")
     absolute_time = click.option(
@@ -423,6 +427,8 @@ def mcap_options(*, batch: bool = False) -> Decorator:
              "MCAP output: the topic of the JointState results (effort = computed torques).")
     if batch:
         return options(topic, time_source, salvage, reorder_window, absolute_time, output_topic)
+    if input_only:  # identify: its logs are read, nothing is written as MCAP
+        return options(topic, time_source, salvage, reorder_window)
     copy_input = click.option("--copy-input", is_flag=True,
                               help="MCAP output: also copy every channel of the MCAP input, for one self-contained "
                                    "file.")
