@@ -733,21 +733,45 @@ def identify_logs(model: RobotModel, logs: Sequence[str], torque_options, option
     held joints, constant loads (subtracted, as logged loads are); its friction switch is the model's).
     ``validate``: held-out logs for the report. ``reader_options``: a log's path → its reader's extra
     keyword options (MCAP topics, a joint-name map, …; see :func:`rnecli.io.read_trajectory_chunks`)."""
-    from .io import read_trajectory_chunks
-    from .pipeline import torque_chunks
-
     layout = parameter_layout(model, options, source)
 
     def stream(paths):
-        for path in paths:
-            extra = reader_options(str(path)) if reader_options is not None else {}
-            chunks = read_trajectory_chunks(path, joint_names=model.independent_names,
-                                            hold=tuple(torque_options.default_position), chunk_rows=chunk_size,
-                                            **extra)
-            yield from torque_chunks(model, chunks, torque_options)
+        return _torque_stream(model, paths, torque_options, chunk_size, reader_options)
 
     fit = accumulate(model, layout, stream(logs), torque_options, source=", ".join(map(str, logs)), progress=progress)
     held = accumulate(model, layout, stream(validate), torque_options, progress=progress) if validate else None
     result = identify(model, fit, layout, options, torque_options.gravity, validate=held, source=source,
                       logs=[str(p) for p in logs], validate_logs=[str(p) for p in validate])
     return result
+
+
+def _torque_stream(model: RobotModel, paths, torque_options, chunk_size: int, reader_options=None):
+    """The torque chunks (:func:`rnecli.pipeline.torque_chunks`) of ``model`` over the logs, one after another."""
+    from .io import read_trajectory_chunks
+    from .pipeline import torque_chunks
+
+    for path in paths:
+        extra = reader_options(str(path)) if reader_options is not None else {}
+        chunks = read_trajectory_chunks(path, joint_names=model.independent_names,
+                                        hold=tuple(torque_options.default_position), chunk_rows=chunk_size, **extra)
+        yield from torque_chunks(model, chunks, torque_options)
+
+
+def record_logs(model: RobotModel, result: IdentificationResult, logs: Sequence[str], torque_options, recording, *,
+                chunk_size: int = defaults.CHUNK_SAMPLES, reader_options: Callable[[str], dict] | None = None) -> None:
+    """A second pass over ``logs``: per block, the measured effort, ``model``'s torques (before) and the
+    identified model's (after, its offsets included), given to ``recording``
+    (:class:`rnecli.recording.identification.IdentificationRecording`)."""
+    from .dynamics import ExternalWrench, inverse_dynamics
+
+    offsets = 0.0 if result.offsets is None else result.offsets
+    for path in logs:
+        recording.start_log(str(path))
+        for chunk in _torque_stream(model, [path], torque_options, chunk_size, reader_options):
+            traj = chunk.trajectory
+            loads = list(torque_options.external_wrenches)
+            loads += [ExternalWrench(link, values[:, :3], values[:, 3:]) for link, values in traj.loads.items()]
+            after = inverse_dynamics(result.model, traj.position, traj.velocity, traj.acceleration,
+                                     gravity=torque_options.gravity, external_wrenches=loads,
+                                     friction=torque_options.friction).tau + offsets
+            recording.add(np.asarray(traj.time, float), traj.effort, chunk.result.tau, after)

@@ -128,13 +128,21 @@ def test_rerun_recording_has_measured_before_and_after(tmp_path):
     result = run("identify", ARM, log, "-o", tmp_path / "id.toml", "--only", "arm7_tcp", "--rerun", recording, "-q")
     assert result.exit_code == 0, result.output
     assert recording.is_file() and recording.stat().st_size > 0
-    entities = set()
-    for chunk in rr.recording.load_recording(str(recording)).view(index="time", contents="/**").select():
-        entities = set(chunk.schema.names)
-        break
+    from rerun.chunk import RrdReader
+
+    series: dict[str, list] = {}
+    for chunk in RrdReader(str(recording)).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.endswith("Scalars:scalars"):
+                series.setdefault(chunk.entity_path, []).extend(v[0] for v in batch.column(name).to_pylist())
     joint = model.independent_names[1]
-    for series in ("measured_effort", "effort_before", "effort_after"):
-        assert any(f"/{series}/{joint}" in name for name in entities), (series, sorted(entities)[:10])
+    for name in ("measured_effort", "effort_before", "effort_after", "residual_before", "residual_after"):
+        assert len(series[f"/{name}/{joint}"]) == t.size, name
+    np.testing.assert_allclose(series[f"/measured_effort/{joint}"], tau[:, 1], rtol=1e-6, atol=1e-6)
+    before = np.sqrt(np.mean(np.square(series[f"/residual_before/{joint}"])))
+    after = np.sqrt(np.mean(np.square(series[f"/residual_after/{joint}"])))
+    assert after <= 1.3 * NOISE < before  # the payload, missing before, found after
 
 
 def _payload(tmp_path):

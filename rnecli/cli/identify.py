@@ -6,9 +6,9 @@ from __future__ import annotations
 import click
 
 from .common import refuse_overwriting, warn_model
-from .options import (Identify, LogReading, McapInput, Performance, TorqueModel, flag, identify_options,
+from .options import (Identify, LogReading, McapInput, Performance, Rerun, TorqueModel, flag, identify_options,
                       log_reading_options, mcap_options, output_option, performance_options, quiet_option,
-                      torque_model_options)
+                      rerun_options, torque_model_options)
 
 
 @click.command("identify")
@@ -21,6 +21,7 @@ from .options import (Identify, LogReading, McapInput, Performance, TorqueModel,
 @torque_model_options(identify=True)
 @mcap_options(input_only=True)
 @log_reading_options()
+@rerun_options(identify=True)
 @quiet_option("Print no report table.")
 @performance_options()
 @click.pass_context
@@ -73,7 +74,8 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
     inputs = {"ROBOT": robot, "--params": model_options.params}
     inputs.update({f"LOG {k + 1}": log for k, log in enumerate(logs)})
     inputs.update({f"--validate {k + 1}": log for k, log in enumerate(settings.validate)})
-    refuse_overwriting(inputs, {"-o": output, "--report": settings.report_path})
+    rerun = Rerun.from_params(ctx)
+    refuse_overwriting(inputs, {"-o": output, "--report": settings.report_path, "--rerun": rerun.rerun_path})
     if output == "-" and settings.report_path == "-":
         raise click.BadParameter("-o and --report cannot both be standard output", param_hint="--report")
     model = load_robot(robot, model_options.params)
@@ -93,6 +95,16 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
                            progress=progress if show else None, source=robot, reader_options=reader_options)
     if show:
         click.echo("", err=True)
+    if rerun.rerun_path is not None:
+        from ..identify import record_logs
+        from ..recording.identification import IdentificationRecording
+
+        with IdentificationRecording(model, rerun.rerun_path, decimate=rerun.rerun_decimate) as recording:
+            record_logs(model, result, [*logs, *settings.validate], options, recording,
+                        chunk_size=performance.chunk_size, reader_options=reader_options)
+            recording.finish(f"# rnecli identify\n\nRobot `{base_name(robot)}`: {int(result.free.sum())} parameters "
+                             f"identified from {result.samples} samples; condition number "
+                             f"{result.condition_number:.4g}.")
     write_text(output, params_toml(result, robot=base_name(robot)))
     if settings.report_path:
         write_text(settings.report_path, result.to_json() + "\n")
@@ -100,6 +112,8 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
         print_identify_report(result, time.perf_counter() - started)
         if output != "-":
             click.echo(f"  wrote {output}", err=True)
+        if rerun.rerun_path is not None:
+            click.echo(f"  wrote {rerun.rerun_path} (rerun {rerun.rerun_path})", err=True)
 
 
 

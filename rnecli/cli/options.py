@@ -530,13 +530,24 @@ class Rerun(OptionGroup):
             raise ViewerError(str(error)) from None
 
 
-def rerun_options() -> Decorator:
-    """--rerun, --spawn, --rerun-wrenches, --rerun-max-rate, --rerun-decimate (:class:`Rerun`)."""
+def rerun_options(*, identify: bool = False) -> Decorator:
+    """--rerun, --spawn, --rerun-wrenches, --rerun-max-rate, --rerun-decimate (:class:`Rerun`).
+    ``identify``: --rerun and --rerun-decimate alone, worded for ``identify`` (series, no robot drawn)."""
+    rerun_path = click.option(
+        "--rerun", "rerun_path", type=FilePath(dir_okay=False), metavar="FILE.rrd",
+        help="Also write a Rerun recording of the fit: per joint over time, the measured effort, the torques "
+             "of ROBOT's model (before) and of the identified one (after), and both residuals (a second pass "
+             "over the logs). Open it with: rerun FILE.rrd" if identify else
+             "Also write a Rerun recording: the robot moving, and every joint's position, "
+             "velocity, acceleration, effort (computed, measured, residual, friction, limits) "
+             "over time. Open it with: rerun FILE.rrd")
+    rerun_decimate = click.option(
+        "--rerun-decimate", type=click.IntRange(min=1), default=defaults.RERUN_DECIMATE, show_default=True,
+        metavar="N", help="Log every N-th sample of the time series (1 = all): for long logs.")
+    if identify:
+        return options(rerun_path, rerun_decimate)
     return options(
-        click.option("--rerun", "rerun_path", type=FilePath(dir_okay=False), metavar="FILE.rrd",
-                     help="Also write a Rerun recording: the robot moving, and every joint's position, "
-                          "velocity, acceleration, effort (computed, measured, residual, friction, limits) "
-                          "over time. Open it with: rerun FILE.rrd"),
+        rerun_path,
         click.option("--spawn", "rerun_spawn", is_flag=True,
                      help="Stream the recording to a newly started Rerun viewer (needs a display)."),
         click.option("--rerun-wrenches", is_flag=True,
@@ -544,9 +555,7 @@ def rerun_options() -> Decorator:
         click.option("--rerun-max-rate", type=FiniteFloatRange(min=0.0, min_open=True), default=defaults.RERUN_MAX_RATE,
                      show_default=True, metavar="HZ",
                      help="Robot poses (and wrench arrows) per second of trajectory time in the recording."),
-        click.option("--rerun-decimate", type=click.IntRange(min=1), default=defaults.RERUN_DECIMATE,
-                     show_default=True, metavar="N",
-                     help="Log every N-th sample of the time series (1 = all): for long logs."),
+        rerun_decimate,
     )
 
 
