@@ -116,7 +116,7 @@ def test_mcap_option_on_csv_logs_is_a_usage_error(tmp_path):
 
 
 def test_rerun_recording_has_measured_before_and_after(tmp_path):
-    rr = pytest.importorskip("rerun")
+    pytest.importorskip("rerun")
     model = load_robot(ARM)
     rng = np.random.default_rng(9)
     t, q, qd, qdd = motion(model, rng, duration=10.0)
