@@ -92,9 +92,8 @@ class NormalEquations:
         self.b[j][positions] += gram[:k, k]
         self.yy[j] += gram[k, k]
 
-    def add_samples(self, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
-        """The robot file's residual (T, dof) and the range of motion of a block of samples."""
-        self.before += (residual_before * residual_before).sum(axis=0)
+    def add_samples(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """The range of motion of a block of samples."""
         self.samples += q.shape[0]
         self.qd_abs_max = np.maximum(self.qd_abs_max, np.abs(qd).max(axis=0))
         self.q_min = np.minimum(self.q_min, q.min(axis=0))
@@ -299,8 +298,9 @@ def _six(inertia: np.ndarray) -> list[float]:
 
 def accumulate(model: RobotModel, layout: Layout, chunks: Iterable, options, *, source: str | None = None,
                progress: Callable[[int], None] | None = None) -> NormalEquations:
-    """Normal equations over the torque chunks of one or more logs (:func:`rnecli.pipeline.torque_chunks`
-    results, whose trajectory carries measured effort). ``options``: the run's TorqueOptions (gravity)."""
+    """Normal equations over the chunks of one or more logs: trajectories with measured effort and complete
+    derivatives (or :func:`rnecli.pipeline.torque_chunks` results). ``options``: the run's TorqueOptions
+    (gravity, constant loads)."""
     acc = NormalEquations(model.dof, layout.free_index.size)
     from threadpoolctl import threadpool_limits
 
@@ -310,6 +310,9 @@ def accumulate(model: RobotModel, layout: Layout, chunks: Iterable, options, *, 
         _accumulate(model, layout, chunks, options, acc, source, progress)
     if acc.samples == 0:
         raise InputError(source, None, "no samples")
+    # The robot file's residual Σ (measured − its torques)² from the same sums: Y θ_file + armature·q̈ (+ the
+    # known loads) is its inverse dynamics (tests/test_regressor.py), so no second dynamics pass is needed.
+    acc.before = acc.rss(layout.theta_prior[layout.free_index])
     return acc
 
 
@@ -331,7 +334,7 @@ def _accumulate(model, layout, chunks, options, acc, source, progress) -> None:
     sums = [np.zeros((r[2].size + 1, r[2].size + 1)) for r in rows]
     buffer = np.zeros((n, layout.n_std, REGRESSOR_BLOCK))  # zeros stay zeros: see regressor_rows_full
     for chunk in chunks:
-        traj = chunk.trajectory
+        traj = getattr(chunk, "trajectory", chunk)  # a Trajectory, or a TorqueChunk's
         if traj.effort is None or not np.all(np.isfinite(traj.effort)):
             raise InputError(traj.source or source, "header", "identification needs measured effort: expected "
                              "'effort/<joint>' columns (MCAP: JointState effort) for every joint")
@@ -359,7 +362,7 @@ def _accumulate(model, layout, chunks, options, acc, source, progress) -> None:
                     Z[standard.size] = 1.0
                 Z[-1] = y[j] - theta_held @ Yj[held] if held.size else y[j]
                 sums[j] += Z @ Z.T
-            acc.add_samples(traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd)
+            acc.add_samples(q, qd)
         if progress is not None:
             progress(traj.n_samples)
     for j, r in enumerate(rows):
@@ -736,13 +739,39 @@ def identify_logs(model: RobotModel, logs: Sequence[str], torque_options, option
     layout = parameter_layout(model, options, source)
 
     def stream(paths):
-        return _torque_stream(model, paths, torque_options, chunk_size, reader_options)
+        return _trajectory_stream(model, paths, torque_options, chunk_size, reader_options)
 
     fit = accumulate(model, layout, stream(logs), torque_options, source=", ".join(map(str, logs)), progress=progress)
     held = accumulate(model, layout, stream(validate), torque_options, progress=progress) if validate else None
     result = identify(model, fit, layout, options, torque_options.gravity, validate=held, source=source,
                       logs=[str(p) for p in logs], validate_logs=[str(p) for p in validate])
     return result
+
+
+def _trajectory_stream(model: RobotModel, paths, torque_options, chunk_size: int, reader_options=None):
+    """The logs' chunks as :func:`rnecli.pipeline.torque_chunks` prepares them (joints matched, model units,
+    derivatives completed), one log after another, without computing torques: the fit needs Y alone."""
+    from .io import read_trajectory_chunks
+    from .pipeline import check_floating_input, to_model_units, with_derivatives
+    from .trajectory import match_joints
+
+    names = model.independent_names
+
+    def prepared(path):
+        extra = reader_options(str(path)) if reader_options is not None else {}
+        for chunk in read_trajectory_chunks(path, joint_names=names, hold=tuple(torque_options.default_position),
+                                            chunk_rows=chunk_size, **extra):
+            matched = match_joints(chunk, names, default_position=torque_options.default_position)
+            yield to_model_units(model, matched, torque_options.degrees)
+
+    for path in paths:
+        checked = False
+        for chunk in with_derivatives(prepared(path), torque_options.derive, window=torque_options.window,
+                                      order=torque_options.order):
+            if not checked:  # a load column must name a link of the model
+                check_floating_input(model, chunk)
+                checked = True
+            yield chunk
 
 
 def _torque_stream(model: RobotModel, paths, torque_options, chunk_size: int, reader_options=None):

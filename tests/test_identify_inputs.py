@@ -68,6 +68,9 @@ def test_a_known_constant_load_is_subtracted(tmp_path):
     # the log is the file's robot under that load: its model (with the load) fits to the noise already,
     # and the identified one too; the tool's body is not taken for the load
     assert np.all(before <= 1.2 * NOISE) and np.all(after <= 1.2 * NOISE)
+    # "before" comes from the normal equations (no second dynamics pass): it is the file model's residual
+    clean = inverse_dynamics(model, q, qd, qdd, external_wrenches=[load]).tau
+    np.testing.assert_allclose(before, np.sqrt(np.mean((tau - clean) ** 2, axis=0)), rtol=1e-6)
     identified = load_robot(ARM, out)
     tcp = model.frames["arm7_tcp"].body
     assert abs(identified.mass[tcp] - model.mass[tcp]) < 0.05 * model.mass[tcp]
