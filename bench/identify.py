@@ -4,6 +4,7 @@ command line, in a child process whose peak RSS is reported (bounded memory: it 
 
     python bench/identify.py                  # 1e6 samples
     python bench/identify.py --samples 200000 --samples 1000000   # RSS at two lengths
+    python bench/identify.py --repeat 3       # the median of three runs (the machine may be shared)
 
 The log is written once per length (a Fourier trajectory through the true model — the file's arm with a
 2 kg payload — plus noise on the effort) to a temporary folder, with pyarrow's CSV writer.
@@ -12,7 +13,6 @@ The log is written once per length (a Fourier trajectory through the true model 
 from __future__ import annotations
 
 import argparse
-
 import subprocess
 import sys
 import tempfile
@@ -75,7 +75,8 @@ def write_log(path: Path, samples: int, rate: float = 1000.0, seed: int = 1) -> 
 
 def run(log: Path, out: Path) -> tuple[float, float]:
     """Wall time (s) and the child's peak RSS (MB) of one `rnecli identify` run."""
-    command = [sys.executable, "-c", "from rnecli.cli import main; main()", "identify", str(ARM), str(log), "-o", str(out), "-q"]
+    command = [sys.executable, "-c", "from rnecli.cli import main; main()", "identify", str(ARM), str(log),
+               "-o", str(out), "-q"]
     script = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
               "r = subprocess.run(sys.argv[1:]); e = time.perf_counter() - t; "
               "print(e, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024); sys.exit(r.returncode)")
@@ -89,6 +90,7 @@ def run(log: Path, out: Path) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, action="append", help="log length(s); default 1000000")
+    parser.add_argument("--repeat", type=int, default=2, help="runs per length; the median is reported (default 2)")
     args = parser.parse_args()
     lengths = args.samples or [1_000_000]
     with tempfile.TemporaryDirectory() as folder:
@@ -96,10 +98,13 @@ def main() -> None:
             log = Path(folder) / f"log_{samples}.csv"
             started = time.perf_counter()
             write_log(log, samples)
-            print(f"wrote {samples} samples ({log.stat().st_size / 1e6:.0f} MB) in {time.perf_counter() - started:.1f} s")
-            elapsed, rss = run(log, Path(folder) / "identified.toml")
-            print(f"rnecli identify, 7-DOF arm, {samples} samples: {elapsed:.1f} s, peak RSS {rss:.0f} MB")
-
+            print(f"wrote {samples} samples ({log.stat().st_size / 1e6:.0f} MB) in "
+                  f"{time.perf_counter() - started:.1f} s")
+            runs = [run(log, Path(folder) / "identified.toml") for _ in range(max(1, args.repeat))]
+            for elapsed, rss in runs:
+                print(f"rnecli identify, 7-DOF arm, {samples} samples: {elapsed:.1f} s, peak RSS {rss:.0f} MB")
+            print(f"  median of {len(runs)}: {np.median([r[0] for r in runs]):.1f} s, "
+                  f"peak RSS {max(r[1] for r in runs):.0f} MB")
 
 
 if __name__ == "__main__":
