@@ -257,16 +257,22 @@ def _excite(model: RobotModel, options: ExciteOptions, gravity) -> Excitation:
     coarse = slice(None, None, max(1, series.t.size // 160))  # the objective's samples (limits: all of them)
     friction = layout.n_std > 10 * model.n_joints
 
+    buffers: dict = {}
+
     def grams(q, qd, qdd, columns) -> np.ndarray:
         """(K, B, B) normal matrices YᵀY of K trajectories (K, T, dof) on ``columns`` of Y: the trajectories
         stacked along time through the regressor, a few thousand samples per call (cache-sized blocks)."""
         K, T, _ = q.shape
         per = max(1, 4096 // T)
         out = np.empty((K, columns.size, columns.size))
+        # one work buffer, reused: a fresh one per call spends its time in page faults (see regressor_rows)
+        if buffers.get(T) is None:
+            buffers[T] = np.zeros((model.n_joints, layout.n_std, per * T))
         for k0 in range(0, K, per):
             k1 = min(K, k0 + per)
             Y = regressor_rows(model, q[k0:k1].reshape(-1, dof), qd[k0:k1].reshape(-1, dof),
-                               qdd[k0:k1].reshape(-1, dof), gravity=gravity, friction=friction)[:, columns]
+                               qdd[k0:k1].reshape(-1, dof), gravity=gravity, friction=friction,
+                               out=buffers[T][:, :, :(k1 - k0) * T])[:, columns]
             Z = Y.reshape(dof, columns.size, k1 - k0, T).transpose(2, 1, 0, 3).reshape(k1 - k0, columns.size, -1)
             out[k0:k1] = Z @ Z.transpose(0, 2, 1)
         return out

@@ -98,8 +98,8 @@ def test_clearance_without_a_floor_is_a_usage_error(tmp_path):
 
 @pytest.mark.parametrize("robot, factor", [(ARM, 2.5), (UR5, 2.5)])
 def test_condition_number_beats_the_median_random_series(robot, factor):
-    """Measured (budget 8 s, 2 cores shared by six processes): arm7 7.26 against 25.1 (3.5×), UR5 6.29 against
-    20.0 (3.2×); with --budget 30: 7.14 against 26.1 (3.7×), 6.67 against 20.9 (3.1×)."""
+    """Measured (budget 8 s, rate 50 Hz, 2 cores shared by six processes): arm7 6.54 against 25.1 (3.8×), UR5
+    6.29 against 20.0 (3.2×); at 100 Hz with --budget 30: 6.37 against 26.1 (4.1×), 6.67 against 20.9 (3.1×)."""
     model = load_robot(robot)
     options = ExciteOptions(harmonics=5, period=10.0, rate=50.0, acceleration_limit=5.0, budget=8.0)
     result = excite(model, options)
