@@ -16,10 +16,10 @@ The steps, all on the normal equations, so memory does not grow with the logs:
    are linear combinations of them: β = θ_B + K θ_D.
 4. Least squares on β (the fit; its covariance G_BB⁻¹ gives each base parameter's standard deviation).
 5. Physically consistent standard parameters: minimise the same weighted residual (plus a tiny pull
-   towards the robot file's values, which fixes the directions the data cannot see) over bodies
-   parameterised by the log-Cholesky factor of their pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]]
-   = U Uᵀ, so every body has m > 0, a positive definite inertia satisfying the triangle inequality
-   (J ≻ 0); friction is kept ≥ 0. Solved with scipy's ``least_squares``.
+   towards the robot file's values, which fixes the directions the data cannot see) over bodies whose
+   pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]] is positive definite, so every body has m > 0,
+   a positive definite inertia satisfying the triangle inequality; friction is kept ≥ 0. A convex
+   problem, solved by the barrier method (Newton's method, numpy only).
 
 Rank-deficient data (a joint that never moves, a log too short) is an :class:`InputError` naming
 what the logs cannot identify, never a silent wrong answer.
@@ -37,14 +37,12 @@ import numpy as np
 
 from . import defaults
 from .dynamics import parameter_names, regressor
-from .dynamics.regressor import inertial_from_parameters, known_torque, model_parameters
+from .dynamics.regressor import inertial_from_parameters, known_torque, model_parameters, regressor_rows
 from .errors import InputError
 from .model import RobotModel
 
 #: samples per regressor evaluation: Y is (T, dof, P) floats, so this bounds the working memory
 REGRESSOR_BLOCK = 4096
-#: Levenberg–Marquardt evaluations per start of the consistent projection (it plateaus well before)
-MAX_EVALUATIONS = 600
 #: q̈ noise, relative to q̈'s RMS, above which the result is called doubtful
 ACCELERATION_NOISE_WARNING = 0.05
 
@@ -86,18 +84,17 @@ class NormalEquations:
         self.qdd_steps = np.zeros(dof)  # Σ (Δq̈)² between consecutive samples: white noise's 2σ², a smooth q̈'s ~0
         self.steps = 0
 
-    def add(self, Y: np.ndarray, y: np.ndarray, residual_before: np.ndarray, q: np.ndarray, qd: np.ndarray,
-            pattern: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
-        """``Y`` (T, dof, P) all columns; ``pattern[j]``: joint j's structurally non-zero columns, as
-        (indices into Y's columns, their positions among the free parameters): a joint sees only the
-        bodies of its subtree, so its products are much smaller than P × P."""
-        for j, (columns, positions) in enumerate(pattern):
-            Yj = Y[:, j, columns]
-            self.G[j][np.ix_(positions, positions)] += Yj.T @ Yj
-            self.b[j][positions] += Yj.T @ y[:, j]
-        self.yy += (y * y).sum(axis=0)
-        self.before += (residual_before * residual_before).sum(axis=0)
-        self.samples += y.shape[0]
+    def add_gram(self, j: int, positions: np.ndarray, gram: np.ndarray) -> None:
+        """Joint j's block products: ``gram`` = Z Zᵀ of Z = (its columns of Y at ``positions`` among the free
+        parameters, then y_j), summed over samples."""
+        k = positions.size
+        self.G[j][np.ix_(positions, positions)] += gram[:k, :k]
+        self.b[j][positions] += gram[:k, k]
+        self.yy[j] += gram[k, k]
+
+    def add_samples(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """The range of motion of a block of samples."""
+        self.samples += q.shape[0]
         self.qd_abs_max = np.maximum(self.qd_abs_max, np.abs(qd).max(axis=0))
         self.q_min = np.minimum(self.q_min, q.min(axis=0))
         self.q_max = np.maximum(self.q_max, q.max(axis=0))
@@ -209,7 +206,10 @@ def base_parameters(G: np.ndarray, tolerance: float) -> BaseParameters:
     import scipy.linalg
 
     d = np.sqrt(np.diag(G))
-    live = d > 0
+    # a column of rounding noise (a structurally zero coefficient whose terms cancel to ~1e-16 of their
+    # size) must not pass for a direction once scaled to unit norm: dead below 1e-12 of the largest
+    live = d > 1e-12 * max(d.max(initial=0.0), 1e-300)
+    d = np.where(live, d, 0.0)
     scale = np.where(live, d, 1.0)
     Gn = G / np.outer(scale, scale)
     s, V = np.linalg.eigh(Gn)
@@ -298,51 +298,87 @@ def _six(inertia: np.ndarray) -> list[float]:
 
 def accumulate(model: RobotModel, layout: Layout, chunks: Iterable, options, *, source: str | None = None,
                progress: Callable[[int], None] | None = None) -> NormalEquations:
-    """Normal equations over the torque chunks of one or more logs (:func:`rnecli.pipeline.torque_chunks`
-    results, whose trajectory carries measured effort). ``options``: the run's TorqueOptions (gravity)."""
-    free = layout.free_index
-    fixed = np.flatnonzero(~layout.free)
-    theta_fixed = layout.theta_prior[fixed]
-    dof = model.dof
-    acc = NormalEquations(dof, free.size)
+    """Normal equations over the chunks of one or more logs: trajectories with measured effort and complete
+    derivatives (or :func:`rnecli.pipeline.torque_chunks` results). ``options``: the run's TorqueOptions
+    (gravity, constant loads)."""
+    acc = NormalEquations(model.dof, layout.free_index.size)
     from threadpoolctl import threadpool_limits
 
-    # The products here are (4096 × P)ᵀ(4096 × P) with P ~ 100: too small for BLAS threads, which
+    # The products here are (P × 4096)(4096 × P) with P ~ 100: too small for BLAS threads, which
     # spin and, on a loaded machine, make each product tens of times slower.
     with threadpool_limits(limits=1, user_api="blas"):
-        _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress)
+        _accumulate(model, layout, chunks, options, acc, source, progress)
     if acc.samples == 0:
         raise InputError(source, None, "no samples")
+    # The robot file's residual Σ (measured − its torques)² from the same sums: Y θ_file + armature·q̈ (+ the
+    # known loads) is its inverse dynamics (tests/test_regressor.py), so no second dynamics pass is needed.
+    acc.before = acc.rss(layout.theta_prior[layout.free_index])
     return acc
 
 
-def _accumulate(model, layout, chunks, options, acc, free, fixed, theta_fixed, source, progress) -> None:
-    dof = model.dof
+def _accumulate(model, layout, chunks, options, acc, source, progress) -> None:
+    dof, n, free = model.dof, model.n_joints, layout.free_index
+    friction = layout.n_std > 10 * n
     nonzero = structural_pattern(model, layout, options.gravity)
     position = np.full(layout.theta_prior.size, -1)
     position[free] = np.arange(free.size)
-    pattern = []
+    prior = layout.theta_prior
+    # Per joint: its structurally non-zero free columns of Y (a joint sees only the bodies of its subtree,
+    # so its products are much smaller than P × P), whether it has an offset, and its fixed columns.
+    rows = []
     for j in range(dof):
         columns = np.flatnonzero(nonzero[j] & layout.free)
-        pattern.append((columns, position[columns]))
+        standard = columns[columns < layout.n_std]
+        held = np.flatnonzero(nonzero[j, :layout.n_std] & ~layout.free[:layout.n_std])
+        rows.append((standard, bool((columns >= layout.n_std).any()), position[columns], held, prior[held]))
+    sums = [np.zeros((r[2].size + 1, r[2].size + 1)) for r in rows]
+    buffer = np.zeros((n, layout.n_std, REGRESSOR_BLOCK))  # zeros stay zeros: see regressor_rows_full
     for chunk in chunks:
-        traj = chunk.trajectory
+        traj = getattr(chunk, "trajectory", chunk)  # a Trajectory, or a TorqueChunk's
         if traj.effort is None or not np.all(np.isfinite(traj.effort)):
             raise InputError(traj.source or source, "header", "identification needs measured effort: expected "
                              "'effort/<joint>' columns (MCAP: JointState effort) for every joint")
         acc.add_acceleration(traj.acceleration)
+        loads = [(w.link, np.broadcast_to(w.force, (traj.n_samples, 3)), np.broadcast_to(w.moment, (traj.n_samples, 3)))
+                 for w in options.external_wrenches]
+        loads += [(link, values[:, :3], values[:, 3:]) for link, values in traj.loads.items()]
         for start in range(0, traj.n_samples, REGRESSOR_BLOCK):
             stop = min(start + REGRESSOR_BLOCK, traj.n_samples)
+            T = stop - start
             q, qd, qdd = (a[start:stop] for a in (traj.position, traj.velocity, traj.acceleration))
-            Y = regressor(model, q, qd, qdd, gravity=options.gravity, friction=layout.n_std > 10 * model.n_joints)
-            if layout.theta_prior.size > layout.n_std:
-                Y = np.concatenate([Y, np.broadcast_to(np.eye(dof), (stop - start, dof, dof))], axis=2)
+            Y = regressor_rows(model, q, qd, qdd, gravity=options.gravity, friction=friction,
+                               out=buffer[:, :, :T])  # (dof, P, T)
             y = traj.effort[start:stop] - known_torque(model, qdd)
-            if fixed.size:
-                y = y - Y[:, :, fixed] @ theta_fixed
-            acc.add(Y, y, traj.effort[start:stop] - chunk.result.tau[start:stop], q, qd, pattern)
+            if loads:  # known loads, constant (--wrench) or logged: their joint torques are not in Y
+                y = y - load_torque(model, q, loads, start, stop, options.gravity)
+            y = y.T  # (dof, T)
+            for j, (standard, offset, _, held, theta_held) in enumerate(rows):
+                # Z = (Y_j's columns; 1 for the offset; y_j), and one BLAS product Z Zᵀ gives this block's
+                # Σ Y_jᵀY_j, Σ Y_jᵀ y_j and Σ y_j² at once (numpy's A @ A.T is a symmetric rank-k update)
+                Z = np.empty((standard.size + offset + 1, T))
+                Yj = Y[j]
+                Z[:standard.size] = Yj[standard]
+                if offset:
+                    Z[standard.size] = 1.0
+                Z[-1] = y[j] - theta_held @ Yj[held] if held.size else y[j]
+                sums[j] += Z @ Z.T
+            acc.add_samples(q, qd)
         if progress is not None:
             progress(traj.n_samples)
+    for j, r in enumerate(rows):
+        acc.add_gram(j, r[2], sums[j])
+
+
+def load_torque(model: RobotModel, q: np.ndarray, loads, start: int, stop: int, gravity) -> np.ndarray:
+    """(T, dof) the joint torques of external loads alone at q: (link, force (N, 3), moment (N, 3)) each,
+    samples ``start:stop``. The recursion is linear, so this is the inverse dynamics at rest, without
+    gravity or friction, under the loads (the same sign convention as every rnecli load)."""
+    from .dynamics import ExternalWrench, inverse_dynamics
+
+    zero = np.zeros_like(q)
+    wrenches = [ExternalWrench(link, force[start:stop], moment[start:stop]) for link, force, moment in loads]
+    return inverse_dynamics(model, q, zero, zero, gravity=(0.0, 0.0, 0.0), external_wrenches=wrenches,
+                            friction=False).tau
 
 
 def _generic_regressor(model: RobotModel, layout: Layout, gravity, seed: int = 0) -> np.ndarray:
@@ -362,8 +398,10 @@ def _generic_regressor(model: RobotModel, layout: Layout, gravity, seed: int = 0
 
 
 def structural_pattern(model: RobotModel, layout: Layout, gravity) -> np.ndarray:
-    """(dof, P) bool: the columns of each joint's row of Y that are not identically zero."""
-    return np.any(_generic_regressor(model, layout, gravity) != 0.0, axis=0)
+    """(dof, P) bool: the columns of each joint's row of Y that are not identically zero (nor rounding noise:
+    a coefficient whose terms cancel exactly in the algebra leaves ~1e-16 of their size)."""
+    Y = np.abs(_generic_regressor(model, layout, gravity))
+    return np.any(Y > 1e-12 * max(float(Y.max()), 1e-300), axis=0)
 
 
 def structural_rank(model: RobotModel, layout: Layout, gravity, tolerance: float, seed: int = 0) -> int:
@@ -398,31 +436,36 @@ def _solve_base(G, b, base: BaseParameters) -> np.ndarray:
     return theta
 
 
-def _upper_cholesky(J: np.ndarray) -> np.ndarray:
-    """U upper triangular with J = U Uᵀ (J symmetric positive definite)."""
-    flip = J[::-1, ::-1]
-    L = np.linalg.cholesky(flip)
-    return L[::-1, ::-1]
+def _pseudo_inertia_basis() -> np.ndarray:
+    """(10, 4, 4): E_k = ∂J/∂θ_k, the pseudo-inertia J = [[½ tr(I_o) 1 − I_o, h], [hᵀ, m]] (R.7) being linear
+    in a body's parameters θ_b (R.1)."""
+    E = np.zeros((10, 4, 4))
+    E[0, 3, 3] = 1.0
+    for k in range(3):
+        E[1 + k, k, 3] = E[1 + k, 3, k] = 1.0
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
+        if i == j:
+            E[4 + k, :3, :3] += 0.5 * np.eye(3)
+            E[4 + k, i, i] -= 1.0
+        else:
+            E[4 + k, i, j] = E[4 + k, j, i] = -1.0
+    return E
+
+
+_PSEUDO_INERTIA = _pseudo_inertia_basis()
 
 
 def _pseudo_inertia(theta10: np.ndarray) -> np.ndarray:
-    m, h = theta10[0], theta10[1:4]
-    xx, xy, yy, xz, yz, zz = theta10[4:]
-    Io = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
-    J = np.zeros((4, 4))
-    J[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
-    J[:3, 3] = J[3, :3] = h
-    J[3, 3] = m
-    return J
+    """J (…, 4, 4) (R.7) of (…, 10) parameters."""
+    return np.einsum("...k,kij->...ij", theta10, _PSEUDO_INERTIA)
 
 
 def _from_pseudo_inertia(J: np.ndarray) -> np.ndarray:
-    Sigma = J[:3, :3]
-    Io = np.trace(Sigma) * np.eye(3) - Sigma
-    return np.array([J[3, 3], J[0, 3], J[1, 3], J[2, 3], Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]])
-
-
-_TRIU = np.triu_indices(4)
+    """(…, 10) parameters (R.1) of pseudo-inertias J (…, 4, 4): m = J₃₃, h = J_{:3,3}, I_o = tr(Σ) 1 − Σ."""
+    sigma = J[..., :3, :3]
+    io = np.trace(sigma, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - sigma
+    return np.stack([J[..., 3, 3], J[..., 0, 3], J[..., 1, 3], J[..., 2, 3], io[..., 0, 0], io[..., 0, 1],
+                     io[..., 1, 1], io[..., 0, 2], io[..., 1, 2], io[..., 2, 2]], axis=-1)
 
 
 def _is_consistent(theta10: np.ndarray, margin: float = 1e-9) -> bool:
@@ -431,108 +474,104 @@ def _is_consistent(theta10: np.ndarray, margin: float = 1e-9) -> bool:
     return bool(s.min() > margin * max(s.max(), 1e-300))
 
 
-def _log_cholesky(theta10: np.ndarray) -> np.ndarray:
-    """10 numbers: the log of U's diagonal and its off-diagonal entries, J = U Uᵀ; a J that is not
-    positive definite is first moved to the nearest one with eigenvalues ≥ a small fraction of its largest."""
-    J = _pseudo_inertia(theta10)
-    s, V = np.linalg.eigh(J)
-    floor = max(s.max(), 1e-9) * 1e-6
-    if s.min() < floor:
-        J = (V * np.maximum(s, floor)) @ V.T
-    U = _upper_cholesky(J)
-    phi = U[_TRIU].copy()
-    diagonal = _TRIU[0] == _TRIU[1]
-    phi[diagonal] = np.log(phi[diagonal])
-    return phi
-
-
-def _from_log_cholesky(phi: np.ndarray, jacobian: bool = False):
-    """θ_b (10,) from the log-Cholesky numbers; with ``jacobian``, also dθ_b/dφ (10, 10)."""
-    U = np.zeros((4, 4))
-    values = phi.copy()
-    diagonal = _TRIU[0] == _TRIU[1]
-    values[diagonal] = np.exp(np.minimum(values[diagonal], 50.0))  # a step that far out only needs to be finite
-    U[_TRIU] = values
-    theta = _from_pseudo_inertia(U @ U.T)
-    if not jacobian:
-        return theta
-    D = np.empty((10, 10))
-    for k, (a, c) in enumerate(zip(*_TRIU)):
-        dU = np.zeros((4, 4))
-        dU[a, c] = values[k] if a == c else 1.0  # d exp(φ)/dφ = exp(φ)
-        dJ = dU @ U.T + U @ dU.T
-        D[:, k] = _from_pseudo_inertia(dJ)
-    return theta, D
+#: duality gap of the consistent fit at which it stops, in units of the weighted χ² (so a noise σ² of one
+#: sample): the cost is then within that of the constrained optimum, far below anything the noise moves
+CONSISTENT_GAP = 1e-6
 
 
 def consistent_parameters(G, b, prior, layout: Layout, prior_weight: float) -> np.ndarray:
-    """Free θ minimising θᵀGθ − 2bᵀθ + w Σ D_k² (θ_k − prior_k)² with every free body physically
-    consistent (log-Cholesky, see the module docstring) and friction ≥ 0."""
-    from scipy.optimize import least_squares
+    """Free θ minimising θᵀGθ − 2bᵀθ + w Σ D_k² (θ_k − prior_k)² (R.8) with every free body physically
+    consistent, J_b(θ) ≻ 0 (R.7), and friction ≥ 0.
 
+    The problem is convex (a quadratic over linear matrix inequalities), so it is solved as such: by the
+    barrier method (R.10) — Newton's method on t·F(θ) − Σ_b log det J_b(θ) − Σ log θ_friction for t growing
+    tenfold until the duality gap (4 per body + 1 per friction parameter) / t is below
+    :data:`CONSISTENT_GAP`. Every iterate is strictly consistent; it converges to the optimum also when
+    that lies on the boundary (a body at the triangle inequality), where a log-Cholesky parameterisation
+    only creeps towards it."""
     free = layout.free_index
     position = {int(k): i for i, k in enumerate(free)}
-    body_slices = [np.array([position[10 * bb + k] for k in range(10)]) for bb in layout.bodies]
-    in_body = np.zeros(free.size, dtype=bool)
-    for sl in body_slices:
-        in_body[sl] = True
-    other = np.flatnonzero(~in_body)
-    s, V = np.linalg.eigh(G)
-    keep = s > 1e-14 * max(s.max(), 1e-300)
-    root = np.sqrt(s[keep])
-    A = root[:, None] * V[:, keep].T  # A θ − c has |·|² = θᵀGθ − 2bᵀθ + const
-    c = (V[:, keep].T @ b) / root
+    bodies = np.array([[position[10 * bb + k] for k in range(10)] for bb in layout.bodies], dtype=int).reshape(-1, 10)
+    positive = np.array([position[int(k)] for k in layout.friction_columns if int(k) in position], dtype=int)
     diag = np.diag(G)
-    D = np.sqrt(diag + 1e-3 * max(diag.mean(), 1e-300)) * math.sqrt(prior_weight)
-    nb = 10 * len(body_slices)
-    # Friction ≥ 0 as the square of a free number, so that the problem has no bounds and Levenberg–
-    # Marquardt (MINPACK) solves it; a log-Cholesky body needs no bound at all.
-    squared = np.isin(free[other], layout.friction_columns)
+    D2 = (diag + 1e-3 * max(diag.mean(), 1e-300)) * prior_weight
+    H = G + np.diag(D2)  # F(θ) = ½ θᵀHθ − gᵀθ is (R.8) halved, up to a constant
+    g = b + D2 * prior
+    scale = np.sqrt(np.diag(H))  # Newton steps solved on the unit-diagonal H: it spans many decades
+    Hs = H / np.outer(scale, scale)
 
-    def unpack(x, jacobian=False):
-        theta = np.empty(free.size)
-        dtheta = np.zeros((free.size, x.size)) if jacobian else None
-        for k, sl in enumerate(body_slices):
-            if jacobian:
-                theta[sl], block = _from_log_cholesky(x[10 * k:10 * k + 10], True)
-                dtheta[np.ix_(sl, np.arange(10 * k, 10 * k + 10))] = block
+    def solve(matrix, vector):
+        return np.linalg.solve(matrix / np.outer(scale, scale), vector / scale) / scale
+
+    # The unconstrained minimum (the data's fit, the ill-determined directions pulled to the prior): the
+    # answer itself when it is consistent.
+    theta0 = np.linalg.solve(Hs, g / scale) / scale
+    if all(_is_consistent(theta0[sl]) for sl in bodies) and not np.any(theta0[positive] < 0):
+        return theta0
+    # A strictly consistent start: the prior, each body's J moved inside the cone if it is not (a link
+    # without mass in the file), friction at least one standard unit 1/√H_kk above zero.
+    theta = prior.copy()
+    if bodies.size:
+        s, V = np.linalg.eigh(_pseudo_inertia(theta[bodies]))
+        floor = np.maximum(s.max(axis=1, keepdims=True), 1e-3) * 1e-6
+        J = (V * np.maximum(s, floor)[:, None, :]) @ V.transpose(0, 2, 1)
+        theta[bodies] = _from_pseudo_inertia(J)
+    theta[positive] = np.maximum(theta[positive], 1.0 / scale[positive])
+    barriers = 4 * len(bodies) + positive.size
+
+    def objective(x):
+        return 0.5 * x @ H @ x - g @ x
+
+    def feasible(x) -> bool:
+        if positive.size and np.any(x[positive] <= 0):
+            return False
+        return not bodies.size or bool(np.all(np.linalg.eigvalsh(_pseudo_inertia(x[bodies]))[:, 0] > 0))
+
+    def log_det(x) -> float:
+        value = float(np.log(x[positive]).sum()) if positive.size else 0.0
+        if bodies.size:
+            value += float(np.linalg.slogdet(_pseudo_inertia(x[bodies]))[1].sum())
+        return value
+
+    gap0 = objective(theta) - objective(theta0)
+    t = barriers / max(gap0, CONSISTENT_GAP)
+    for _ in range(60):  # outer: t × 10 each time, from gap0 to CONSISTENT_GAP is at most ~20 of them
+        for _ in range(100):  # Newton's method on t F − log det (self-concordant: a few steps each)
+            residual = H @ theta - g
+            gradient = t * residual
+            hessian = t * H
+            if bodies.size:
+                M = np.linalg.inv(_pseudo_inertia(theta[bodies]))[:, None] @ _PSEUDO_INERTIA[None]  # (nb, 10, 4, 4)
+                gradient[bodies] -= np.trace(M, axis1=2, axis2=3)
+                block = np.einsum("bkij,blji->bkl", M, M)
+                hessian[bodies[:, :, None], bodies[:, None, :]] += block
+            if positive.size:
+                gradient[positive] -= 1.0 / theta[positive]
+                hessian[positive, positive] += 1.0 / theta[positive] ** 2
+            step = -solve(hessian, gradient)
+            decrement = -float(gradient @ step)
+            if not decrement > 1e-10:
+                break
+            # backtracking (Armijo), the change of t F − log det computed as a difference, not from two
+            # large values: t (s Δᵀr + ½ s² ΔᵀHΔ) − (log det(θ + sΔ) − log det θ)
+            along, curvature, here = float(step @ residual), float(step @ H @ step), log_det(theta)
+            length = 1.0
+            while length > 1e-12:
+                trial = theta + length * step
+                if feasible(trial):
+                    change = t * (length * along + 0.5 * length**2 * curvature) - (log_det(trial) - here)
+                    if change <= -0.25 * length * decrement:
+                        break
+                length *= 0.5
             else:
-                theta[sl] = _from_log_cholesky(x[10 * k:10 * k + 10])
-        rest = x[nb:]
-        theta[other] = np.where(squared, rest * rest, rest)
-        if jacobian:
-            dtheta[other, nb + np.arange(other.size)] = np.where(squared, 2.0 * rest, 1.0)
-        return theta, dtheta
-
-    def residual(x):
-        theta, _ = unpack(x)
-        return np.concatenate([A @ theta - c, D * (theta - prior)])
-
-    def jac(x):
-        _, dtheta = unpack(x, True)
-        return np.concatenate([A @ dtheta, D[:, None] * dtheta])
-
-    # The unconstrained minimum of the same objective (the data's fit, the ill-determined directions
-    # pulled to the prior): the answer itself when it is consistent, else a start near it.
-    theta0 = np.linalg.solve(G + np.diag(D * D), b + D * D * prior)
-    if all(_is_consistent(theta0[sl]) for sl in body_slices) and not np.any(theta0[other][squared] < 0):
-        return theta0  # the fit closest to the prior is consistent already: nothing to project
-    # Two starts, the better optimum kept: the unconstrained fit (projected to consistent), and the
-    # prior (consistent by construction); the fit's start can be far off for a body the data barely sees.
-    best = None
-    for start_theta in (theta0, prior):
-        rest = start_theta[other]
-        rest = np.where(squared, np.sqrt(np.maximum(rest, 1e-6 * max(np.abs(rest).max(initial=0.0), 1e-3))), rest)
-        x0 = np.concatenate([_log_cholesky(start_theta[sl]) for sl in body_slices] + [rest])
-        # Tolerances: the data term is a χ² of ~samples·joints; 1e-10 of it is far below what noise moves.
-        solution = least_squares(residual, x0, jac=jac, method="lm", x_scale="jac", ftol=1e-10, xtol=1e-10,
-                                 gtol=1e-10, max_nfev=MAX_EVALUATIONS)
-        if np.isfinite(solution.cost) and (best is None or solution.cost < best.cost):
-            best = solution
-        if best is not None and best.status > 0:
-            break  # converged from the fit's side: the prior's start is not needed
-    assert best is not None
-    return unpack(best.x)[0]
+                break  # no progress possible at this t: rounding
+            theta = trial
+            if decrement < 1e-8:
+                break
+        if barriers / t <= CONSISTENT_GAP:
+            break
+        t *= 10.0
+    return theta
 
 
 def identify(model: RobotModel, fit: NormalEquations, layout: Layout, options: IdentifyOptions, gravity, *,
@@ -689,24 +728,79 @@ def params_toml(result: IdentificationResult, *, robot: str | None = None) -> st
 
 def identify_logs(model: RobotModel, logs: Sequence[str], torque_options, options: IdentifyOptions = IdentifyOptions(),
                   *, validate: Sequence[str] = (), chunk_size: int = defaults.CHUNK_SAMPLES,
-                  progress: Callable[[int], None] | None = None, source: str | None = None) -> IdentificationResult:
+                  progress: Callable[[int], None] | None = None, source: str | None = None,
+                  reader_options: Callable[[str], dict] | None = None) -> IdentificationResult:
     """Identify ``model``'s parameters from the logs (CSV, MCAP) with measured effort, streaming.
 
     ``torque_options``: a :class:`~rnecli.pipeline.TorqueOptions` (gravity, derivatives, degrees,
-    held joints; its friction switch is the model's). ``validate``: held-out logs for the report."""
-    from .io import read_trajectory_chunks
-    from .pipeline import torque_chunks
-
+    held joints, constant loads (subtracted, as logged loads are); its friction switch is the model's).
+    ``validate``: held-out logs for the report. ``reader_options``: a log's path → its reader's extra
+    keyword options (MCAP topics, a joint-name map, …; see :func:`rnecli.io.read_trajectory_chunks`)."""
     layout = parameter_layout(model, options, source)
 
     def stream(paths):
-        for path in paths:
-            chunks = read_trajectory_chunks(path, joint_names=model.independent_names,
-                                            hold=tuple(torque_options.default_position), chunk_rows=chunk_size)
-            yield from torque_chunks(model, chunks, torque_options)
+        return _trajectory_stream(model, paths, torque_options, chunk_size, reader_options)
 
     fit = accumulate(model, layout, stream(logs), torque_options, source=", ".join(map(str, logs)), progress=progress)
     held = accumulate(model, layout, stream(validate), torque_options, progress=progress) if validate else None
     result = identify(model, fit, layout, options, torque_options.gravity, validate=held, source=source,
                       logs=[str(p) for p in logs], validate_logs=[str(p) for p in validate])
     return result
+
+
+def _trajectory_stream(model: RobotModel, paths, torque_options, chunk_size: int, reader_options=None):
+    """The logs' chunks as :func:`rnecli.pipeline.torque_chunks` prepares them (joints matched, model units,
+    derivatives completed), one log after another, without computing torques: the fit needs Y alone."""
+    from .io import read_trajectory_chunks
+    from .pipeline import check_floating_input, to_model_units, with_derivatives
+    from .trajectory import match_joints
+
+    names = model.independent_names
+
+    def prepared(path):
+        extra = reader_options(str(path)) if reader_options is not None else {}
+        for chunk in read_trajectory_chunks(path, joint_names=names, hold=tuple(torque_options.default_position),
+                                            chunk_rows=chunk_size, **extra):
+            matched = match_joints(chunk, names, default_position=torque_options.default_position)
+            yield to_model_units(model, matched, torque_options.degrees)
+
+    for path in paths:
+        checked = False
+        for chunk in with_derivatives(prepared(path), torque_options.derive, window=torque_options.window,
+                                      order=torque_options.order):
+            if not checked:  # a load column must name a link of the model
+                check_floating_input(model, chunk)
+                checked = True
+            yield chunk
+
+
+def _torque_stream(model: RobotModel, paths, torque_options, chunk_size: int, reader_options=None):
+    """The torque chunks (:func:`rnecli.pipeline.torque_chunks`) of ``model`` over the logs, one after another."""
+    from .io import read_trajectory_chunks
+    from .pipeline import torque_chunks
+
+    for path in paths:
+        extra = reader_options(str(path)) if reader_options is not None else {}
+        chunks = read_trajectory_chunks(path, joint_names=model.independent_names,
+                                        hold=tuple(torque_options.default_position), chunk_rows=chunk_size, **extra)
+        yield from torque_chunks(model, chunks, torque_options)
+
+
+def record_logs(model: RobotModel, result: IdentificationResult, logs: Sequence[str], torque_options, recording, *,
+                chunk_size: int = defaults.CHUNK_SAMPLES, reader_options: Callable[[str], dict] | None = None) -> None:
+    """A second pass over ``logs``: per block, the measured effort, ``model``'s torques (before) and the
+    identified model's (after, its offsets included), given to ``recording``
+    (:class:`rnecli.recording.identification.IdentificationRecording`)."""
+    from .dynamics import ExternalWrench, inverse_dynamics
+
+    offsets = 0.0 if result.offsets is None else result.offsets
+    for path in logs:
+        recording.start_log(str(path))
+        for chunk in _torque_stream(model, [path], torque_options, chunk_size, reader_options):
+            traj = chunk.trajectory
+            loads = list(torque_options.external_wrenches)
+            loads += [ExternalWrench(link, values[:, :3], values[:, 3:]) for link, values in traj.loads.items()]
+            after = inverse_dynamics(result.model, traj.position, traj.velocity, traj.acceleration,
+                                     gravity=torque_options.gravity, external_wrenches=loads,
+                                     friction=torque_options.friction).tau + offsets
+            recording.add(np.asarray(traj.time, float), traj.effort, chunk.result.tau, after)

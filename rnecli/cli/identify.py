@@ -6,8 +6,9 @@ from __future__ import annotations
 import click
 
 from .common import refuse_overwriting, warn_model
-from .options import (Identify, Performance, TorqueModel, identify_options, output_option, performance_options,
-                      quiet_option, torque_model_options)
+from .options import (Identify, LogReading, McapInput, Performance, Rerun, TorqueModel, flag, identify_options,
+                      log_reading_options, mcap_options, output_option, performance_options, quiet_option,
+                      rerun_options, torque_model_options)
 
 
 @click.command("identify")
@@ -18,6 +19,9 @@ from .options import (Identify, Performance, TorqueModel, identify_options, outp
                "friction. Use it as it is: rnecli torques ROBOT LOG --params FILE.")
 @identify_options()
 @torque_model_options(identify=True)
+@mcap_options(input_only=True)
+@log_reading_options()
+@rerun_options(identify=True)
 @quiet_option("Print no report table.")
 @performance_options()
 @click.pass_context
@@ -39,6 +43,8 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
     A log that leaves base parameters undetermined (a joint that never moves) is an error naming them.
 
     Logged positions alone: use --derive savgol --window N (q̈ from noisy positions needs smoothing).
+    Known loads (--wrench, --wrench-on, or wrench/<link>/… columns of a log) are subtracted from the
+    measured effort before the fit: they are not identified.
 
     \b
     Report (standard error; --report FILE.json): base-parameter count, condition number of the base
@@ -69,7 +75,8 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
     inputs = {"ROBOT": robot, "--params": model_options.params}
     inputs.update({f"LOG {k + 1}": log for k, log in enumerate(logs)})
     inputs.update({f"--validate {k + 1}": log for k, log in enumerate(settings.validate)})
-    refuse_overwriting(inputs, {"-o": output, "--report": settings.report_path})
+    rerun = Rerun.from_params(ctx)
+    refuse_overwriting(inputs, {"-o": output, "--report": settings.report_path, "--rerun": rerun.rerun_path})
     if output == "-" and settings.report_path == "-":
         raise click.BadParameter("-o and --report cannot both be standard output", param_hint="--report")
     model = load_robot(robot, model_options.params)
@@ -82,11 +89,23 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
         done[0] += samples
         click.echo(f"\rrnecli: identify: {done[0]} samples read", err=True, nl=False)
 
+    reader_options = log_reader_options(McapInput.from_params(ctx), LogReading.from_params(ctx),
+                                        [*logs, *settings.validate])
     result = identify_logs(model, logs, options, settings.settings(model_options.friction),
                            validate=settings.validate, chunk_size=performance.chunk_size or automatic_chunk_rows(model),
-                           progress=progress if show else None, source=robot)
+                           progress=progress if show else None, source=robot, reader_options=reader_options)
     if show:
         click.echo("", err=True)
+    if rerun.rerun_path is not None:
+        from ..identify import record_logs
+        from ..recording.identification import IdentificationRecording
+
+        with IdentificationRecording(model, rerun.rerun_path, decimate=rerun.rerun_decimate) as recording:
+            record_logs(model, result, [*logs, *settings.validate], options, recording,
+                        chunk_size=performance.chunk_size, reader_options=reader_options)
+            recording.finish(f"# rnecli identify\n\nRobot `{base_name(robot)}`: {int(result.free.sum())} parameters "
+                             f"identified from {result.samples} samples; condition number "
+                             f"{result.condition_number:.4g}.")
     write_text(output, params_toml(result, robot=base_name(robot)))
     if settings.report_path:
         write_text(settings.report_path, result.to_json() + "\n")
@@ -94,6 +113,8 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
         print_identify_report(result, time.perf_counter() - started)
         if output != "-":
             click.echo(f"  wrote {output}", err=True)
+        if rerun.rerun_path is not None:
+            click.echo(f"  wrote {rerun.rerun_path} (rerun {rerun.rerun_path})", err=True)
 
 
 
@@ -120,3 +141,24 @@ def print_identify_report(result, elapsed: float) -> None:
         shown = result.poorly_excited[:10]
         echo(f"  poorly excited (relative std > 10 %): {len(result.poorly_excited)} base parameter(s): "
              + "; ".join(shown) + (" …" if len(result.poorly_excited) > 10 else ""))
+
+
+def log_reader_options(mcap_in, log_reading, paths):
+    """A log's path → its reader's options: the MCAP ones for message logs (MCAP, bags), --map for all,
+    --time-unit for CSV; an MCAP option given where no log is a message log is a usage error."""
+    from ..io import is_message_log
+
+    if not any(is_message_log(p) for p in paths):
+        for name in McapInput.READER_FIELDS:
+            if name in mcap_in.changed:
+                raise click.BadParameter("only applies to .mcap and bag logs", param_hint=flag(name))
+    if log_reading.time_unit is not None and all(is_message_log(p) for p in paths):
+        raise click.BadParameter("only applies to CSV logs (bag and MCAP stamps are nanoseconds)",
+                                 param_hint="--time-unit")
+    mcap = mcap_in.reader_options(changed_only=True)  # only those given: the reader's defaults stay
+
+    def options(path: str) -> dict:
+        if is_message_log(path):  # --time-unit is for CSV logs (stamps of message logs are nanoseconds)
+            return {**mcap, **LogReading(joint_maps=log_reading.joint_maps).reader_options(path)}
+        return log_reading.reader_options(path)
+    return options

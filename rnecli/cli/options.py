@@ -267,9 +267,10 @@ def torque_model_options(*, path: bool = False, identify: bool = False) -> Decor
         params = params_option("Parameter overrides and payloads (TOML); 'acceleration' per joint sets "
                                "acceleration limits.")
         return options(gravity, wrench, wrench_on, params, payload, payload_at, friction, degrees, default_position)
-    if identify:
-        return options(gravity, params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
-                                              "the prior, and the values of what is not identified."),
+    if identify:  # loads are known: subtracted from the measured effort before the fit
+        return options(gravity, wrench, wrench_on,
+                       params_option("Parameter overrides and payloads (TOML) applied to ROBOT first: "
+                                     "the prior, and the values of what is not identified."),
                        friction, _identify_derive(), _savgol_window(), _savgol_order(), degrees,
                        default_position)
     wrenches = click.option("--wrenches", is_flag=True,
@@ -385,30 +386,33 @@ class McapOutput(OptionGroup):
     changed: tuple[str, ...] = ()
 
 
-def mcap_options(*, batch: bool = False) -> Decorator:
+def mcap_options(*, batch: bool = False, input_only: bool = False) -> Decorator:
     """The MCAP input and output options (:class:`McapInput`, :class:`McapOutput`), listed together
     as ``--help`` always has. ``batch``: a batch's (its inputs may mix formats; its results' format
-    is --output-format, so no --format and no --copy-input), with its own wording."""
+    is --output-format, so no --format and no --copy-input), with its own wording. ``input_only``:
+    the reader's options alone, worded for several inputs (``identify``)."""
     topic = click.option(
         "--topic", "topics", multiple=True, metavar="NAME",
         help="MCAP inputs: the JointState topic to read (default: the only one). Repeatable (as torques --topic)."
-        if batch else
+        if batch or input_only else
         "MCAP input: the JointState topic to read (default: the only one). Repeat to merge joints split over "
         "several topics (matched by time stamp).")
     time_source = click.option(
         "--time-source", type=click.Choice(defaults.TIME_SOURCES), default=defaults.TIME_SOURCE, show_default=True,
         help="MCAP inputs: sample times from header.stamp, the log time, or auto (as torques --time-source)."
-        if batch else
+        if batch or input_only else
         "MCAP input: sample times from header.stamp, the message log time, or auto (header.stamp when non-zero, "
         "else log time).")
     salvage = click.option(
         "--salvage", is_flag=True,
-        help="MCAP inputs cut off or damaged: use the messages before the damage (as torques --salvage)." if batch
-        else "MCAP input cut off or damaged: process the messages before the damage instead of failing.")
+        help="MCAP inputs cut off or damaged: use the messages before the damage (as torques --salvage)."
+        if batch or input_only else
+        "MCAP input cut off or damaged: process the messages before the damage instead of failing.")
     reorder_window = click.option(
         "--reorder-window", type=FiniteFloatRange(min=0), default=defaults.REORDER_WINDOW, show_default=True,
         metavar="SECONDS",
-        help="MCAP inputs: how far out of order messages may be (as torques --reorder-window)." if batch else
+        help="MCAP inputs: how far out of order messages may be (as torques --reorder-window)."
+        if batch or input_only else
              "MCAP input: messages are sorted by time within this much stamp time (memory grows with it); one "
              "later than that is an error.")
     absolute_time = click.option(
@@ -423,6 +427,8 @@ def mcap_options(*, batch: bool = False) -> Decorator:
              "MCAP output: the topic of the JointState results (effort = computed torques).")
     if batch:
         return options(topic, time_source, salvage, reorder_window, absolute_time, output_topic)
+    if input_only:  # identify: its logs are read, nothing is written as MCAP
+        return options(topic, time_source, salvage, reorder_window)
     copy_input = click.option("--copy-input", is_flag=True,
                               help="MCAP output: also copy every channel of the MCAP input, for one self-contained "
                                    "file.")
@@ -524,13 +530,24 @@ class Rerun(OptionGroup):
             raise ViewerError(str(error)) from None
 
 
-def rerun_options() -> Decorator:
-    """--rerun, --spawn, --rerun-wrenches, --rerun-max-rate, --rerun-decimate (:class:`Rerun`)."""
+def rerun_options(*, identify: bool = False) -> Decorator:
+    """--rerun, --spawn, --rerun-wrenches, --rerun-max-rate, --rerun-decimate (:class:`Rerun`).
+    ``identify``: --rerun and --rerun-decimate alone, worded for ``identify`` (series, no robot drawn)."""
+    rerun_path = click.option(
+        "--rerun", "rerun_path", type=FilePath(dir_okay=False), metavar="FILE.rrd",
+        help="Also write a Rerun recording of the fit: per joint over time, the measured effort, the torques "
+             "of ROBOT's model (before) and of the identified one (after), and both residuals (a second pass "
+             "over the logs). Open it with: rerun FILE.rrd" if identify else
+             "Also write a Rerun recording: the robot moving, and every joint's position, "
+             "velocity, acceleration, effort (computed, measured, residual, friction, limits) "
+             "over time. Open it with: rerun FILE.rrd")
+    rerun_decimate = click.option(
+        "--rerun-decimate", type=click.IntRange(min=1), default=defaults.RERUN_DECIMATE, show_default=True,
+        metavar="N", help="Log every N-th sample of the time series (1 = all): for long logs.")
+    if identify:
+        return options(rerun_path, rerun_decimate)
     return options(
-        click.option("--rerun", "rerun_path", type=FilePath(dir_okay=False), metavar="FILE.rrd",
-                     help="Also write a Rerun recording: the robot moving, and every joint's position, "
-                          "velocity, acceleration, effort (computed, measured, residual, friction, limits) "
-                          "over time. Open it with: rerun FILE.rrd"),
+        rerun_path,
         click.option("--spawn", "rerun_spawn", is_flag=True,
                      help="Stream the recording to a newly started Rerun viewer (needs a display)."),
         click.option("--rerun-wrenches", is_flag=True,
@@ -538,9 +555,7 @@ def rerun_options() -> Decorator:
         click.option("--rerun-max-rate", type=FiniteFloatRange(min=0.0, min_open=True), default=defaults.RERUN_MAX_RATE,
                      show_default=True, metavar="HZ",
                      help="Robot poses (and wrench arrows) per second of trajectory time in the recording."),
-        click.option("--rerun-decimate", type=click.IntRange(min=1), default=defaults.RERUN_DECIMATE,
-                     show_default=True, metavar="N",
-                     help="Log every N-th sample of the time series (1 = all): for long logs."),
+        rerun_decimate,
     )
 
 
@@ -1144,6 +1159,10 @@ class Excite(OptionGroup):
     poses: tuple[str, ...] = ()
     velocity_scale: float = defaults.VELOCITY_SCALE
     acceleration_limit: float | None = None
+    torque_scale: float | None = None
+    floor_height: float | None = None
+    clearance: float = 0.0
+    budget: float = defaults.EXCITE_BUDGET
     changed: tuple[str, ...] = ()
 
     def settings(self):
@@ -1158,8 +1177,13 @@ class Excite(OptionGroup):
                 pose[name] = float(value)
             except ValueError:
                 raise click.BadParameter(f"expected JOINT=VALUE, got {item!r}", param_hint="--pose") from None
+        if "clearance" in self.changed and self.floor_height is None:
+            raise click.BadParameter("a clearance above what? give --floor-height too", param_hint="--clearance")
         return ExciteOptions(harmonics=self.harmonics, period=self.period, duration=self.duration, rate=self.rate,
-                             pose=pose, velocity_scale=self.velocity_scale, acceleration_limit=self.acceleration_limit)
+                             pose=pose, velocity_scale=self.velocity_scale, acceleration_limit=self.acceleration_limit,
+                             torque_limits=self.torque_scale is not None,
+                             torque_scale=1.0 if self.torque_scale is None else self.torque_scale,
+                             floor_height=self.floor_height, clearance=self.clearance, budget=self.budget)
 
 
 def excite_options() -> Decorator:
@@ -1177,4 +1201,17 @@ def excite_options() -> Decorator:
                           "joint's range]. Repeatable."),
         velocity_scale_option(),
         acceleration_limit_option(),
+        click.option("--torque-scale", type=_POSITIVE, default=None, metavar="FRACTION",
+                     help="Also keep every joint's torque/force within FRACTION × its effort limit (URDF/DH "
+                          "'effort', or --params 'effort') at every sample, computed by rnecli's inverse dynamics "
+                          "with gravity, friction and any --params payload; joints without an effort limit are "
+                          "free [default: no torque constraint]."),
+        click.option("--floor-height", type=FiniteFloat(), default=None, metavar="Z",
+                     help="Keep every link origin above the plane z = Z of the base frame, m (e.g. the floor or a "
+                          "table top), at every sample. Links fixed to the base do not move and are not checked."),
+        click.option("--clearance", type=FiniteFloatRange(0, None), default=0.0, show_default=True, metavar="D",
+                     help="With --floor-height: the least height of every link origin above that plane, m."),
+        click.option("--budget", type=_POSITIVE, default=defaults.EXCITE_BUDGET, show_default=True, metavar="SECONDS",
+                     help="Time for the condition-number optimisation (the best of many random starts, then "
+                          "L-BFGS); more gives a better conditioned trajectory, with diminishing returns."),
     )
