@@ -91,8 +91,9 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
 
     reader_options = log_reader_options(McapInput.from_params(ctx), LogReading.from_params(ctx),
                                         [*logs, *settings.validate])
+    chunk_size = performance.chunk_size or automatic_chunk_rows(model)
     result = identify_logs(model, logs, options, settings.settings(model_options.friction),
-                           validate=settings.validate, chunk_size=performance.chunk_size or automatic_chunk_rows(model),
+                           validate=settings.validate, chunk_size=chunk_size,
                            progress=progress if show else None, source=robot, reader_options=reader_options)
     if show:
         click.echo("", err=True)
@@ -102,7 +103,7 @@ def identify_command(ctx, robot, logs, output, quiet, **_):  # the other values:
 
         with IdentificationRecording(model, rerun.rerun_path, decimate=rerun.rerun_decimate) as recording:
             record_logs(model, result, [*logs, *settings.validate], options, recording,
-                        chunk_size=performance.chunk_size, reader_options=reader_options)
+                        chunk_size=chunk_size, reader_options=reader_options)
             recording.finish(f"# rnecli identify\n\nRobot `{base_name(robot)}`: {int(result.free.sum())} parameters "
                              f"identified from {result.samples} samples; condition number "
                              f"{result.condition_number:.4g}.")
