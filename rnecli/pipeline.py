@@ -60,6 +60,10 @@ def to_model_units(model: RobotModel, trajectory: Trajectory, degrees: bool) -> 
                               acceleration=convert(trajectory.acceleration))
 
 
+#: Metadata key of a chunk whose velocities and accelerations all came with the input (none derived).
+GIVEN_DERIVATIVES = "derivatives_given"
+
+
 def derivative_halo(method: str, window: int) -> int:
     """Samples of context each side of a chunk so that chunked derivatives equal whole-file ones."""
     # central: the uneven-step correction of f''_i reads samples i−2 … i+2.
@@ -74,8 +78,8 @@ def with_derivatives(chunks: Iterable[Trajectory], method: str = defaults.DERIVE
     if first is None:
         return
     if not needs_derivatives(first):
-        yield first
-        yield from iterator
+        # Marked, so that observers judging derived accelerations (analysis.noise) skip these chunks.
+        yield from (c.replace(metadata={**c.metadata, GIVEN_DERIVATIVES: True}) for c in (first, *iterator))
         return
     if method == "spline":  # global: needs everything at once
         yield complete_derivatives(concatenate([first, *iterator]), method, window=window, order=order)

@@ -28,6 +28,7 @@ from .analysis import (FrictionFit, ProgressObserver, ReportAccumulator, compone
 from .analysis.noise import DerivativeNoise
 from .io.atomic import AtomicOutput
 from .provenance import base_name
+from .streaming import column_max
 
 
 @dataclass(frozen=True)
@@ -115,7 +116,7 @@ class DegreesHint:
 
     def on_chunk(self, chunk) -> None:
         if self.revolute.any():
-            self.peak = np.maximum(self.peak, np.abs(chunk.trajectory.position).max(axis=0))
+            self.peak = np.maximum(self.peak, column_max(np.abs(chunk.trajectory.position)))
 
     def finish(self, summary) -> None:
         pass

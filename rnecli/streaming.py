@@ -16,12 +16,15 @@ class Peak:
         self.value = np.full(n, value, dtype=float)
         self.time = np.full(n, time, dtype=float)
 
-    def update(self, values, time):
+    def update(self, values, time, maxima=None):
         # The chunk's maxima first (a fast reduction down the rows); the first occurrence (argmax,
         # which copies the columns) only for the columns that beat their running peak, which after
         # the first chunks is few or none. Same result as argmax everywhere: a column with a NaN
         # has a NaN maximum and never counts as better, as argmax's NaN never did.
-        better = column_max(values) > self.value  # strictly: an equal later value keeps the earlier time
+        # ``maxima``: ``column_max(values)`` when the caller has it already (it uses them too).
+        if maxima is None:
+            maxima = column_max(values)
+        better = maxima > self.value  # strictly: an equal later value keeps the earlier time
         if not better.any():
             return
         columns = np.flatnonzero(better)
@@ -31,20 +34,66 @@ class Peak:
         self.value[columns] = values[k, columns]  # argmax's own sample (of ±0, the first one's sign)
         self.time[columns] = time[k]
 
+    def update_negated(self, values, time, minima=None):
+        """:meth:`update` with ``-values``, without negating them: the peak of −x is −(the minimum
+        of x), first reached where x first reaches its minimum (argmin), so the value and time are
+        those of ``update(-values, time)`` bit for bit. ``minima``: ``column_min(values)``."""
+        if minima is None:
+            minima = column_min(values)
+        better = -minima > self.value
+        if not better.any():
+            return
+        columns = np.flatnonzero(better)
+        k = np.argmin(values[:, columns], axis=0)
+        self.value = self.value.copy()
+        self.time = self.time.copy()
+        self.value[columns] = -values[k, columns]
+        self.time[columns] = time[k]
+
+    def update_blocks(self, blocks, time, maxima=None):
+        """:meth:`update` with the columns given as B blocks (B, T, n) of n columns each (this peak
+        has B·n columns, block after block): the same result as ``update`` on the (T, B·n) array of
+        the blocks side by side, without building it. ``maxima``: ``column_max(blocks)`` (B, n)."""
+        n = blocks.shape[-1]
+        if maxima is None:
+            maxima = column_max(blocks)
+        better = maxima.reshape(-1) > self.value
+        if not better.any():
+            return
+        columns = np.flatnonzero(better)
+        series = blocks[columns // n, :, columns % n]  # (columns, T): the improving columns only
+        k = np.argmax(series, axis=1)  # first occurrence within the chunk
+        self.value = self.value.copy()
+        self.time = self.time.copy()
+        self.value[columns] = series[np.arange(columns.shape[0]), k]
+        self.time[columns] = time[k]
+
+
+def column_min(values: np.ndarray) -> np.ndarray:
+    """``values.min(axis=-2)``, exactly, as :func:`column_max` computes the maximum."""
+    m = values
+    while m.shape[-2] > 16:
+        half = m.shape[-2] // 2
+        top = np.minimum(m[..., :half, :], m[..., half:2 * half, :])
+        if m.shape[-2] % 2:
+            np.minimum(top[..., 0, :], m[..., -1, :], out=top[..., 0, :])
+        m = top
+    return m.min(axis=-2)
+
 
 def column_max(values: np.ndarray) -> np.ndarray:
-    """``values.max(axis=0)`` of a (T, n) array, exactly, several times faster for few columns: the
-    reduction down the rows runs an inner loop of n elements per row, whereas halving the rows with
-    element-wise maxima runs over long contiguous blocks. (The maximum does not depend on the order
-    of comparison; a NaN propagates either way.)"""
+    """``values.max(axis=-2)`` of a (T, n) array (or (B, T, n): each block's), exactly, several times
+    faster for few columns: the reduction down the rows runs an inner loop of n elements per row,
+    whereas halving the rows with element-wise maxima runs over long contiguous blocks. (The
+    maximum does not depend on the order of comparison; a NaN propagates either way.)"""
     m = values
-    while m.shape[0] > 16:
-        half = m.shape[0] // 2
-        top = np.maximum(m[:half], m[half:2 * half])
-        if m.shape[0] % 2:
-            np.maximum(top[0], m[-1], out=top[0])
+    while m.shape[-2] > 16:
+        half = m.shape[-2] // 2
+        top = np.maximum(m[..., :half, :], m[..., half:2 * half, :])
+        if m.shape[-2] % 2:
+            np.maximum(top[..., 0, :], m[..., -1, :], out=top[..., 0, :])
         m = top
-    return m.max(axis=0)
+    return m.max(axis=-2)
 
 
 class FirstTime:
@@ -66,10 +115,13 @@ class FirstTime:
 class Trapezoid:
     """∫ f dt by the trapezoidal rule over a stream of chunks, carrying the last sample across edges."""
 
-    def __init__(self, n):
+    def __init__(self, n, *, in_row_order: bool = False):
+        # in_row_order: a single column is summed down the rows too (as a column of a wider
+        # integral is), not pairwise over the chunk; :meth:`add_zeros` needs it.
+        self.in_row_order = in_row_order
         self.total = np.zeros(n)
         self._t = None
-        self._f = None
+        self._f: np.ndarray | None = None
         self._sums: np.ndarray | None = None
         self._running: np.ndarray | None = None
         self._rows: list[np.ndarray] = []
@@ -88,41 +140,62 @@ class Trapezoid:
         self._rows = []
 
     def add(self, time, values) -> None:
+        """Add consecutive rows: ``values`` (T, n), or (B, T, n) for B blocks of n columns each
+        (this integral then has B·n columns, block after block; the same bits as the (T, B·n)
+        array of the blocks side by side)."""
         # The same operations in the same order as one update() on the concatenated rows: the
         # products commute exactly, the column sums run down the rows, and the running sum of the
         # blocks before is added to this block's first row before its sum, as the row sum would.
         edge = self._t is not None
         intervals = time.shape[0] - 1 + edge
         if intervals > 0:
-            sums, dt = self._buffers(intervals, values.shape[1])
+            sums, dt = self._buffers(intervals, values.shape[:-2], values.shape[-1])
             if edge:
-                np.add(self._f, values[0], out=sums[0])
+                assert self._f is not None  # set with self._t
+                np.add(self._f, values[..., 0, :], out=sums[..., 0, :])
                 dt[0] = time[0] - self._t
-            np.add(values[:-1], values[1:], out=sums[edge:])
+            np.add(values[..., :-1, :], values[..., 1:, :], out=sums[..., edge:, :])
             np.subtract(time[1:], time[:-1], out=dt[edge:])
             dt *= 0.5
             sums *= dt[:, None]
-            if values.shape[1] == 1:  # numpy sums one column pairwise, not down the rows: keep the rows
-                self._rows.append(sums.copy())
+            if values.shape[-1] * (values.shape[0] if values.ndim == 3 else 1) == 1 and not self.in_row_order:
+                # numpy sums one column pairwise, not down the rows: keep the rows
+                self._rows.append(sums.reshape(-1, 1).copy())
             else:
                 if self._running is not None:
-                    np.add(self._running, sums[0], out=sums[0])
-                self._running = sums.sum(axis=0)
-        self._t, self._f = time[-1], values[-1].copy()
+                    np.add(self._running, sums[..., 0, :], out=sums[..., 0, :])
+                if values.shape[-1] == 1:
+                    # (B, T, 1) or (T, 1) in row order: numpy would sum one column pairwise; the running
+                    # sum (cumsum) adds down the rows, as the sum of a wider array's column does.
+                    self._running = np.cumsum(sums, axis=-2)[..., -1, :]
+                else:
+                    self._running = sums.sum(axis=-2)
+        self._t, self._f = time[-1], values[..., -1, :].copy()
+
+    def add_zeros(self, time) -> None:
+        """:meth:`add` of rows whose values are all exactly 0, cheaply: when the carried last sample
+        is 0 too, every term is +0 and the total does not change by a bit; only the edge moves.
+        (Summed in row order only: a pairwise sum's grouping would change without the zeros.)"""
+        if (self._f is not None and self._f.any()) or (self.total.shape[0] == 1 and not self.in_row_order):
+            self.add(time, np.zeros((time.shape[0], self.total.shape[0])))
+            return
+        self._t, self._f = time[-1], np.zeros(self.total.shape[0])
 
     def finish(self) -> None:
         if self._rows:
             self._running = np.concatenate(self._rows).sum(axis=0)
             self._rows = []
         if self._running is not None:
-            self.total += self._running
+            self.total += self._running.reshape(-1)
         self._running = None
 
-    def _buffers(self, rows: int, columns: int):
+    def _buffers(self, rows: int, lead: tuple, columns: int):
         """Scratch arrays kept from chunk to chunk: a fresh one per chunk costs its page faults."""
-        if self._sums is None or self._dt is None or self._sums.shape[0] < rows or self._sums.shape[1] != columns:
-            self._sums, self._dt = np.empty((rows, columns)), np.empty(rows)
-        return self._sums[:rows], self._dt[:rows]
+        shape = (*lead, rows, columns)
+        if self._sums is None or self._dt is None or self._sums.shape[-2] < rows or \
+                self._sums.shape[:-2] != lead or self._sums.shape[-1] != columns:
+            self._sums, self._dt = np.empty(shape), np.empty(rows)
+        return self._sums[..., :rows, :], self._dt[:rows]
 
 
 class Moments:

@@ -29,11 +29,38 @@ import numpy as np
 from ..defaults import EFFORT_MARGIN, VELOCITY_MARGIN
 from ..errors import InputError
 from ..model import RobotModel
-from ..streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid
+from ..streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid, column_max, column_min
 from .report import JointReport, Report, ResidualReport, Violation, finite_or_none
 
 GAP_FACTOR = 1.5  # an interval longer than 1.5 × the median dt is a gap (a dropped sample gives 2×)
 SUB_BLOCK = 4096  # rows per pass of the per-sample statistics (the dynamics kernel's sub-chunk, too)
+
+# |τ|, |q̇| and P of a sub-block live in one (3, rows, dof) work array, each a contiguous (rows,
+# dof) block, so that their peaks are one reduction (long contiguous inner loops); the peaks of −P
+# and ±q are minima and maxima of P and q themselves (no negated copies). The integrands sit side by
+# side in one (rows, 3·dof) array, so that the trapezoid's sum down the rows runs an inner loop
+# 3·dof wide (a sum down the rows must run in row order to keep its bits: only its width helps).
+_ABS_TAU, _ABS_QD, _P = range(3)  # the work array's blocks: one Peak of 3·dof columns
+
+
+def _new_hit(exceeded: np.ndarray, first: FirstTime) -> bool:
+    """Whether a column exceeds its bound in this block whose first time is not known yet."""
+    return bool((exceeded & np.isnan(first.time)).any())
+
+
+class _PeakPart:
+    """Columns ``block·n … (block+1)·n`` of a :class:`Peak` over several quantities, read like a Peak."""
+
+    def __init__(self, peak: Peak, block: int, n: int):
+        self._peak, self._span = peak, slice(block * n, (block + 1) * n)
+
+    @property
+    def value(self) -> np.ndarray:
+        return self._peak.value[self._span]
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._peak.time[self._span]
 
 
 def _finite_limit(values):
@@ -67,14 +94,18 @@ class ReportAccumulator:
         self._effort_limited = bool(np.isfinite(self.effort_limit).any())
         self._velocity_limited = bool(np.isfinite(self.velocity_limit).any())
         self._position_limited = bool((self.lower > -np.inf).any() or (self.upper < np.inf).any())
-        self._stacked: np.ndarray | None = None
+        self._work: np.ndarray | None = None  # the sub-block's (3, rows, dof) |τ|, |q̇|, P, kept
+        self._integrands: np.ndarray | None = None  # its (rows, 3·dof) P, τ², max(P, 0), kept
+        self._effort_threshold = self.effort_margin * self.effort_limit
+        self._velocity_threshold = self.velocity_margin * self.velocity_limit
         self.dof = n
         self.samples = 0
         self.t0: float | None = None  # s, the first and the last sample's time
         self.t_end: float | None = None
-        self.peak_effort = Peak(n)
-        self.peak_velocity = Peak(n)
-        self.max_power = Peak(n)
+        self.peaks = Peak(3 * n)  # the blocks of the work array
+        self.peak_effort = _PeakPart(self.peaks, _ABS_TAU, n)
+        self.peak_velocity = _PeakPart(self.peaks, _ABS_QD, n)
+        self.max_power = _PeakPart(self.peaks, _P, n)
         self.min_power = Peak(n)  # of −P
         self.max_q = Peak(n)
         self.min_q = Peak(n)  # of −q
@@ -82,7 +113,8 @@ class ReportAccumulator:
         self.first_velocity = FirstTime(n)
         self.first_above = FirstTime(n)
         self.first_below = FirstTime(n)
-        self.integrals = Trapezoid(4 * n)  # τ², P, max(P, 0), outside-indicator
+        self.integrals = Trapezoid(3 * n)  # P, τ², max(P, 0)
+        self.outside = Trapezoid(n, in_row_order=True)  # the outside-position-limits indicator (0 or 1)
         self.dt = DtHistogram()
         self.dt_min = np.inf
         self.dt_max = -np.inf
@@ -120,10 +152,12 @@ class ReportAccumulator:
         # was ~20 % of a CSV run). Peaks and first times do not depend on the split; the integrals
         # carry their running sum from sub-block to sub-block, so every figure is the same bit for bit.
         self.integrals.start()
+        self.outside.start()
         for a in range(0, t.shape[0], SUB_BLOCK):
             b = min(a + SUB_BLOCK, t.shape[0])
             self._sub_block(t[a:b], tau[a:b], q[a:b], qd[a:b])
         self.integrals.finish()
+        self.outside.finish()
 
         result = chunk.result
         if self.base_peak is not None and result.base_force is not None and result.base_moment is not None:
@@ -138,34 +172,40 @@ class ReportAccumulator:
             self.has_measured = False
 
     def _sub_block(self, t, tau, q, qd) -> None:
-        n = self.dof
-        abs_tau, abs_qd = np.abs(tau), np.abs(qd)
-        power = tau * qd  # W
-        self.peak_effort.update(abs_tau, t)
-        self.peak_velocity.update(abs_qd, t)
-        self.max_power.update(power, t)
-        self.min_power.update(-power, t)
-        self.max_q.update(q, t)
-        self.min_q.update(-q, t)
-        # A limit that is infinite everywhere is never exceeded: its comparisons are skipped.
-        if self._effort_limited:
-            self.first_effort.update(abs_tau > self.effort_margin * self.effort_limit, t)
-        if self._velocity_limited:
-            self.first_velocity.update(abs_qd > self.velocity_margin * self.velocity_limit, t)
-        if self._stacked is None or self._stacked.shape[0] < t.shape[0]:
-            self._stacked = np.empty((t.shape[0], 4 * n))  # kept from block to block
-        stacked = self._stacked[:t.shape[0]]
-        np.multiply(tau, tau, out=stacked[:, :n])
-        stacked[:, n:2 * n] = power
-        np.maximum(power, 0.0, out=stacked[:, 2 * n:3 * n])
-        if self._position_limited:
-            above, below = q > self.upper, q < self.lower
-            self.first_above.update(above, t)
-            self.first_below.update(below, t)
-            stacked[:, 3 * n:] = above | below
-        else:
-            stacked[:, 3 * n:] = 0.0
-        self.integrals.add(t, stacked)
+        n, rows = self.dof, t.shape[0]
+        if self._work is None or self._integrands is None or self._work.shape[1] < rows:
+            self._work = np.empty((3, rows, n))  # kept from block to block (no page faults per block)
+            self._integrands = np.empty((rows, 3 * n))
+        work, integrands = self._work[:, :rows], self._integrands[:rows]
+        abs_tau, abs_qd, power = work[_ABS_TAU], work[_ABS_QD], work[_P]
+        np.abs(tau, out=abs_tau)
+        np.abs(qd, out=abs_qd)
+        np.multiply(tau, qd, out=power)  # W
+        # One reduction for three peaks. The maxima (and minima) also decide the limit checks: no
+        # sample of a column exceeds a bound unless its extremum does, and a first time once known
+        # stays, so the per-sample comparisons run only on the rare sub-block with a new violation
+        # in it; the first times are then those of comparing every sample.
+        maxima = column_max(work)  # (3, n)
+        self.peaks.update_blocks(work, t, maxima)
+        self.min_power.update_negated(power, t)
+        q_max, q_min = column_max(q), column_min(q)
+        self.max_q.update(q, t, q_max)
+        self.min_q.update_negated(q, t, q_min)
+        if self._effort_limited and _new_hit(maxima[_ABS_TAU] > self._effort_threshold, self.first_effort):
+            self.first_effort.update(abs_tau > self._effort_threshold, t)
+        if self._velocity_limited and _new_hit(maxima[_ABS_QD] > self._velocity_threshold, self.first_velocity):
+            self.first_velocity.update(abs_qd > self._velocity_threshold, t)
+        integrands[:, :n] = power
+        np.multiply(tau, tau, out=integrands[:, n:2 * n])
+        np.maximum(power, 0.0, out=integrands[:, 2 * n:])
+        self.integrals.add(t, integrands)
+        if self._position_limited and ((q_max > self.upper).any() or (q_min < self.lower).any()):
+            over, under = q > self.upper, q < self.lower
+            self.first_above.update(over, t)
+            self.first_below.update(under, t)
+            self.outside.add(t, (over | under).astype(float))
+        else:  # no sample outside: this block adds exactly +0 to the indicator's integral
+            self.outside.add_zeros(t)
 
     def finish(self, summary=None) -> Report:
         t0, t_end = self.t0, self.t_end
@@ -173,9 +213,9 @@ class ReportAccumulator:
             raise InputError(None, None, "no samples")
         n = self.model.dof
         duration = t_end - t0
-        integral = self.integrals.total
+        integral = np.concatenate([self.integrals.total, self.outside.total])
         if duration > 0:
-            rms = np.sqrt(integral[:n] / duration)
+            rms = np.sqrt(integral[n:2 * n] / duration)
         else:
             rms = self.peak_effort.value.copy()  # one sample: |τ|
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -197,7 +237,7 @@ class ReportAccumulator:
                 time_outside_position_limits_s=float(integral[3 * n + j]),
                 max_power_W=float(self.max_power.value[j]), max_power_time_s=float(self.max_power.time[j]),
                 min_power_W=float(-self.min_power.value[j]), min_power_time_s=float(self.min_power.time[j]),
-                positive_work_J=float(integral[2 * n + j]), net_work_J=float(integral[n + j])))
+                positive_work_J=float(integral[2 * n + j]), net_work_J=float(integral[j])))
 
         violations = []
         for j, name in enumerate(self.names):

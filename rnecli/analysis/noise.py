@@ -31,6 +31,8 @@ import math
 
 import numpy as np
 
+from ..pipeline import GIVEN_DERIVATIVES
+
 #: Warn when 3·σ_τ exceeds this fraction of a joint's peak |τ|.
 WARN_FRACTION = 0.05
 #: The suggested Savitzky–Golay window aims at 3·σ_τ under this fraction of each effort limit.
@@ -103,6 +105,8 @@ class DerivativeNoise:
 
     def on_chunk(self, chunk) -> None:
         traj = chunk.trajectory
+        if traj.metadata.get(GIVEN_DERIVATIVES):  # velocities and accelerations from the file: nothing to judge
+            return
         # Configurations for M(q) spread evenly over the whole run: every stride-th sample, the
         # stride doubling (every other one dropped) whenever more than _CONFIGURATIONS are kept.
         total = self.samples + traj.n_samples
