@@ -30,7 +30,7 @@ import re
 import sys
 import tempfile
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from ..errors import InputError, OutputError, output_error
 
@@ -367,7 +367,52 @@ def _as_output_error(name: str, error: Exception) -> OutputError:
 def _move_into_place(temporary: Path, target) -> None:
     # mkstemp made the file 0o600; the output should have the permissions any new file would get.
     os.chmod(temporary, 0o666 & ~_umask())
+    if _exchange(temporary, target):
+        _unlink(temporary)  # now the old output (a leftover would be a stale .partial, removed later)
+        return
     os.replace(temporary, target)
+
+
+#: renameat2's flag that swaps two names atomically (Linux ≥ 3.15; ext4, xfs, btrfs, tmpfs …).
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+_renameat2: Any = None  # libc's renameat2, looked up on first use (False: not available)
+
+
+def _exchange(temporary: Path, target) -> bool:
+    """Swap ``temporary`` with an existing regular file ``target`` in one atomic step; False when
+    the target is no regular file or the system cannot (then ``os.replace`` does it).
+
+    Why not ``os.replace`` always: ext4 (``auto_da_alloc``, its default) starts writing back the
+    whole new file when a rename replaces an existing one, inside the rename: 0.4–0.8 s for a
+    600 MB result, the largest single step after the computation. An exchange is not such a
+    replace (the old file is unlinked afterwards), so it returns at once and the data are written
+    back in the background as for any new file. Atomicity is the same (the target name holds the
+    old or the new file, never neither); durability is what it is for any unsynced file, and a
+    result promised durable is fsync-ed before this (``OutputTransaction(durable=True)``)."""
+    global _renameat2
+    import stat
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        if not stat.S_ISREG(os.lstat(target).st_mode):
+            return False
+    except OSError:
+        return False  # no target: a plain rename, which costs nothing
+    if _renameat2 is None:
+        import ctypes
+
+        try:
+            function = ctypes.CDLL(None, use_errno=True).renameat2
+            function.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+            _renameat2 = function
+        except (AttributeError, OSError):
+            _renameat2 = False  # an older libc
+    if not _renameat2:
+        return False
+    return _renameat2(_AT_FDCWD, os.fsencode(temporary), _AT_FDCWD, os.fsencode(target), _RENAME_EXCHANGE) == 0
 
 
 def _fsync_directory(directory: Path) -> None:

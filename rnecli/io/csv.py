@@ -503,6 +503,11 @@ class CsvResultWriter:
         # computes the next ones; the texts are written in order. At most ``threads`` + 1 chunks are
         # in flight, so memory stays bounded whatever the file's length.
         self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rnecli-csv-writer")
+        # The texts are written to the file by one more thread, in order: a write of tens of MB
+        # (copying into the page cache, or waiting for a pipe's reader) holds no GIL, and the main
+        # thread reads and computes meanwhile instead of waiting for it (~15 % of a CSV run).
+        self._writer = ThreadPoolExecutor(1, thread_name_prefix="rnecli-csv-file")
+        self._failed = False  # a chunk failed to format or write: the later ones are not written
         self._pending = collections.deque()
         return self
 
@@ -534,15 +539,26 @@ class CsvResultWriter:
             raise ValueError(f"CsvResultWriter: {len(arrays)} columns for a header of {len(self.columns)}")
         if self._pool is None:
             raise RuntimeError("CsvResultWriter.write() outside its with block")
-        self._pending.append(self._pool.submit(self._format, arrays))
+        formatted = self._pool.submit(self._format, arrays)
+        self._pending.append(self._writer.submit(self._write_text, formatted))
         while len(self._pending) > self.threads:
             self._write_oldest()
         self.rows += arrays[0].shape[0]
 
+    def _write_text(self, formatted) -> None:
+        """In the file thread: the chunk's text, once formatted, to the file (chunks in order: one thread)."""
+        if self._failed:
+            return  # an earlier chunk failed: nothing after it is written (its error is raised in write/exit)
+        try:
+            text = formatted.result()
+            assert self._handle is not None  # set by __enter__, like the pending texts
+            self._handle.write(text)
+        except BaseException:
+            self._failed = True
+            raise
+
     def _write_oldest(self) -> None:
-        text = self._pending.popleft().result()  # re-raises a formatting error in the caller's thread
-        assert self._handle is not None  # set by __enter__, like the pending texts
-        self._handle.write(text)
+        self._pending.popleft().result()  # re-raises a formatting or writing error in the caller's thread
 
     def __exit__(self, exc_type, exc, tb):
         try:
@@ -554,8 +570,10 @@ class CsvResultWriter:
                 raise
             finally:
                 if self._pool is not None:
+                    self._failed = True  # (on error) the file thread writes nothing more
                     for future in self._pending:
                         future.cancel()
+                    self._writer.shutdown(wait=True)
                     self._pool.shutdown(wait=True)
         finally:
             self._output.__exit__(exc_type, exc, tb)
