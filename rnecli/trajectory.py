@@ -143,6 +143,8 @@ def match_joints(trajectory: Trajectory, joint_names: Sequence[str], *,
         raise InputError(None, f"--default-position {unknown[0]}",
                          f"no such joint in the model (joints: {', '.join(joint_names)})")
     T = trajectory.n_samples
+    if not default_position and tuple(joint_names) == tuple(trajectory.joint_names):
+        return trajectory  # already the model's joints in the model's order: no copy (~5 % of a big run)
 
     def pick(values, fill):
         if values is None:
@@ -183,13 +185,33 @@ def central_differences(time: np.ndarray, values: np.ndarray):
     h1 = (t[1:-1] - t[:-2])[:, None]
     h2 = (t[2:] - t[1:-1])[:, None]
     denom = h1 * h2 * (h1 + h2)
-    f0, f1, f2 = f[:-2], f[1:-1], f[2:]
     first = np.empty_like(f)
     second = np.empty_like(f)
     # Written on differences of f (the same formulas regrouped): a joint that holds still gets a
     # derivative of exactly 0, not ±1e-17 — which sign(q̇) in Coulomb friction would turn into ±c.
-    first[1:-1] = ((h2 * h2) * (f1 - f0) + (h1 * h1) * (f2 - f1)) / denom
-    second[1:-1] = 2.0 * (h2 * (f0 - f1) + h1 * (f2 - f1)) / denom
+    # f'_i = ((h2²)(f_i − f_{i−1}) + (h1²)(f_{i+1} − f_i)) / denom and
+    # f''_i = 2 (h1 (f_{i+1} − f_i) − h2 (f_i − f_{i−1})) / denom (h2 (f_{i−1} − f_i) + h1 (f_{i+1} − f_i)
+    # with the negation moved: the same bits), in row blocks with scratch arrays reused, so the
+    # temporaries stay in the CPU cache instead of a dozen chunk-sized passes through memory.
+    inner = f.shape[0] - 2
+    width = f.shape[1:]
+    d10, d21, a, b = (np.empty((min(_DERIVATIVE_BLOCK, inner),) + width) for _ in range(4))
+    for start in range(0, inner, _DERIVATIVE_BLOCK):
+        stop = min(start + _DERIVATIVE_BLOCK, inner)
+        rows = stop - start
+        x10, x21, xa, xb = d10[:rows], d21[:rows], a[:rows], b[:rows]
+        g1, g2, den = h1[start:stop], h2[start:stop], denom[start:stop]
+        np.subtract(f[start + 1:stop + 1], f[start:stop], out=x10)
+        np.subtract(f[start + 2:stop + 2], f[start + 1:stop + 1], out=x21)
+        np.multiply(g2 * g2, x10, out=xa)
+        np.multiply(g1 * g1, x21, out=xb)
+        np.add(xa, xb, out=xa)
+        np.divide(xa, den, out=first[start + 1:stop + 1])
+        np.multiply(g1, x21, out=xa)
+        np.multiply(g2, x10, out=xb)
+        np.subtract(xa, xb, out=xa)
+        np.multiply(2.0, xa, out=xa)
+        np.divide(xa, den, out=second[start + 1:stop + 1])
     if T >= 4:
         _correct_uneven_steps(t, f, h1[:, 0], h2[:, 0], second)
     # One-sided, second order: at t_0 with h1 = t_1 − t_0, h2 = t_2 − t_1, and mirrored at the end.
@@ -208,6 +230,9 @@ def central_differences(time: np.ndarray, values: np.ndarray):
         second[-1] = second[-2]
     return first, second
 
+
+#: Rows per pass of :func:`central_differences` (its scratch arrays stay in the CPU cache).
+_DERIVATIVE_BLOCK = 4096
 
 #: Steps that differ by at most this fraction of their sum count as equal in :func:`central_differences`
 #: (timestamps rounded to ~1e-10 relative, as k·dt is): the skipped correction is then below 1e-8·h·|f'''|.

@@ -150,3 +150,27 @@ def test_block_helpers_equal_the_side_by_side_array(n):
             trapezoid.finish()
     assert x.total.tobytes() == y.total.tobytes()
     assert single.total.tobytes() == zeros.total.tobytes() and single.total[0] > 0
+
+
+@pytest.mark.parametrize("T, n", [(3, 1), (5, 2), (4097, 7), (10_000, 3)])
+def test_central_differences_in_blocks_are_the_formulas_bit_for_bit(T, n):
+    from rnecli.trajectory import central_differences
+
+    rng = np.random.default_rng(T)
+    t = np.cumsum(np.round(rng.uniform(0.9e-3, 1.1e-3, T), 6))
+    f = rng.normal(size=(T, n))
+    f[T // 2:, 0] = f[T // 2, 0]  # a joint that holds still: exactly 0
+    first, second = central_differences(t, f)
+    h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
+    denom = h1 * h2 * (h1 + h2)
+    f0, f1, f2 = f[:-2], f[1:-1], f[2:]
+    assert first[1:-1].tobytes() == (((h2 * h2) * (f1 - f0) + (h1 * h1) * (f2 - f1)) / denom).tobytes()
+    plain = 2.0 * (h2 * (f0 - f1) + h1 * (f2 - f1)) / denom
+    if T < 4:  # (longer: the uneven-step correction follows; on a uniform grid, below, it does not)
+        assert second[1:-1].tobytes() == plain.tobytes()
+    assert (first[T // 2 + 1:-1, 0] == 0).all()
+    t = np.arange(T) * 1e-3  # uniform: the plain 3-point f'' everywhere inside
+    _, second = central_differences(t, f)
+    h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
+    denom = h1 * h2 * (h1 + h2)
+    assert second[1:-1].tobytes() == (2.0 * (h2 * (f0 - f1) + h1 * (f2 - f1)) / denom).tobytes()
