@@ -174,3 +174,39 @@ def test_central_differences_in_blocks_are_the_formulas_bit_for_bit(T, n):
     h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
     denom = h1 * h2 * (h1 + h2)
     assert second[1:-1].tobytes() == (2.0 * (h2 * (f0 - f1) + h1 * (f2 - f1)) / denom).tobytes()
+
+
+def test_prefetched_keeps_order_errors_and_stops_with_its_consumer():
+    import threading
+    import time
+
+    from rnecli.io.table import prefetched
+
+    assert list(prefetched(iter(range(100)), depth=2)) == list(range(100))
+
+    def failing():
+        yield 1
+        yield 2
+        raise ValueError("item 3")
+    got = []
+    with pytest.raises(ValueError, match="item 3"):
+        for item in prefetched(failing()):
+            got.append(item)
+    assert got == [1, 2]  # the error comes where it would without the thread
+
+    produced = []
+
+    def endless():
+        k = 0
+        while True:
+            produced.append(k)
+            yield k
+            k += 1
+    stream = prefetched(endless())
+    assert next(stream) == 0
+    stream.close()
+    time.sleep(0.3)
+    count = len(produced)
+    time.sleep(0.2)
+    assert len(produced) == count <= 4  # stopped within a couple of items of the consumer
+    assert not any(t.name == "rnecli-reader" and t.is_alive() for t in threading.enumerate())

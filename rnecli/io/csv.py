@@ -20,7 +20,7 @@ from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
 from ..trajectory import BASE_FIELDS, Trajectory, check_finite
 from .atomic import AtomicOutput
-from .table import QUANTITIES, check_increasing, joint_series, rechunked
+from .table import QUANTITIES, check_increasing, joint_series, prefetched, rechunked
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -351,8 +351,19 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             first_row += rows
             yield series
 
-    for series in rechunked(blocks_series(), chunk_rows):
+    # A file of several blocks is parsed a block ahead, on a thread of its own (see prefetched).
+    series_blocks = prefetched(blocks_series()) if _file_size(path) > 2 * block_size else blocks_series()
+    for series in rechunked(series_blocks, chunk_rows):
         yield _trajectory_chunk(series, 0, series["time"].shape[0], joints, source, file_joints, dialect)
+
+
+def _file_size(path) -> int:
+    import os
+
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
 
 
 #: Files at least this large are parsed with polars when it is installed (several times faster than

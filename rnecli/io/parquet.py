@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..trajectory import Trajectory
 from .atomic import AtomicOutput
 from .csv import float64_array, float64_view, parse_header, result_columns
-from .table import QUANTITIES, check_increasing, joint_series, rechunked
+from .table import QUANTITIES, check_increasing, joint_series, prefetched, rechunked
 
 PARQUET_SUFFIXES = (".parquet",)
 ARROW_SUFFIXES = (".feather", ".arrow")
@@ -67,6 +67,14 @@ class _Source:
         except (pa.ArrowInvalid, OSError) as error:
             kind = "Parquet" if _is_parquet(path) else "Arrow IPC (Feather)"
             raise InputError(self.path, None, f"not a readable {kind} file ({error})") from None
+
+    def rows(self) -> int | None:
+        """The file's row count when its footer says (Parquet, IPC file), else None (an IPC stream)."""
+        if self._parquet is not None:
+            return self._parquet.metadata.num_rows
+        if hasattr(self._ipc, "num_record_batches"):
+            return sum(self._ipc.get_batch(i).num_rows for i in range(self._ipc.num_record_batches))
+        return None
 
     def batches(self, columns: list[str], rows: int):
         if self._parquet is not None:
@@ -143,7 +151,10 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
             yield {"time": time, **joint_series(column, rows, joints, layout, present, name, first_row)}
             first_row += rows
 
-    for series in rechunked(blocks_series(), chunk_rows):
+    # More than one row group's worth: decoded a block ahead, on a thread of its own (see prefetched).
+    rows = source.rows()
+    series_blocks = prefetched(blocks_series()) if rows is None or rows > chunk_rows else blocks_series()
+    for series in rechunked(series_blocks, chunk_rows):
         yield _chunk(series, 0, len(series["time"]), joints, name, file_joints)
 
 

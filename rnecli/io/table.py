@@ -59,3 +59,51 @@ def rechunked(blocks: Iterable[dict], chunk_rows: int) -> Iterator[dict]:
             carry = {key: value[start:] for key, value in series.items()}
     if carry is not None:
         yield carry
+
+
+def prefetched(items: Iterable, depth: int = 1) -> Iterator:
+    """``items``, iterated in a background thread up to ``depth`` items ahead of the consumer.
+
+    Why: a reader's parsing (polars' CSV parser, Parquet decoding, the copies into (T, n) series)
+    mostly runs without the GIL, so on a second core the next block is parsed while this thread
+    computes the dynamics of the last one. Memory grows by ``depth`` blocks, never with the file.
+    The items and any exception come in the original order: an error raised while producing item
+    k+1 is raised here when item k+1 is asked for, as it would be without the thread. When the
+    consumer stops early (an error downstream, ``close()``), the thread stops at its next item."""
+    import queue
+    import threading
+
+    channel: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    done = object()
+
+    def put(entry) -> bool:
+        while not stop.is_set():
+            try:
+                channel.put(entry, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put((item, None)):
+                    return
+            put((done, None))
+        except BaseException as error:  # noqa: BLE001 - handed to the consumer, raised there
+            put((None, error))
+
+    thread = threading.Thread(target=produce, name="rnecli-reader", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item, error = channel.get()
+            if error is not None:
+                raise error
+            if item is done:
+                return
+            yield item
+    finally:
+        stop.set()
