@@ -19,6 +19,7 @@ Units: SI, radians, as everywhere.
 
 from __future__ import annotations
 
+import collections
 import json
 from pathlib import Path
 from typing import Iterator
@@ -201,6 +202,8 @@ class ColumnarResultWriter:
                                       wrenches=wrenches)
         self._output = AtomicOutput(path)
         self._writer = None
+        self._thread = None  # the writing thread (see write)
+        self._pending: collections.deque = collections.deque()
         self.rows = 0
 
     def __enter__(self):
@@ -243,14 +246,34 @@ class ColumnarResultWriter:
                 arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
         batch = pa.RecordBatch.from_arrays([float64_array(a) for a in arrays], schema=self._schema)
         assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
+        # Encoding and writing a row group holds no GIL: a thread of its own does it, in order,
+        # while the caller computes the next chunk; at most two chunks wait (bounded memory).
+        if self._thread is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._thread = ThreadPoolExecutor(1, thread_name_prefix="rnecli-columnar-writer")
+        self._pending.append(self._thread.submit(self._write_batch, batch))
+        while len(self._pending) > 2:
+            self._pending.popleft().result()  # re-raises a writing error in the caller's thread
+        self.rows += batch.num_rows
+
+    def _write_batch(self, batch) -> None:
+        assert self._writer is not None
         if self.parquet:
             self._writer.write_batch(batch, row_group_size=max(batch.num_rows, 1))
         else:
             self._writer.write_batch(batch)
-        self.rows += batch.num_rows
 
     def __exit__(self, exc_type, exc, tb):
         try:
+            try:
+                while exc_type is None and self._pending:
+                    self._pending.popleft().result()
+            finally:
+                for future in self._pending:
+                    future.cancel()
+                if self._thread is not None:
+                    self._thread.shutdown(wait=True)
             if self._writer is not None:
                 self._writer.close()
         except BaseException as error:
