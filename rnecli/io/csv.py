@@ -522,18 +522,30 @@ class CsvResultWriter:
         self._pending = collections.deque()
         return self
 
-    def _format(self, arrays):
-        """One chunk's columns (contiguous float64 numpy arrays) as CSV text: shortest round-trip
-        doubles, with ``.0`` on those that would otherwise look like integers (see :func:`float_column`)."""
+    def _format(self, chunk):
+        """One chunk as CSV text: shortest round-trip doubles, with ``.0`` on those that would
+        otherwise look like integers (see :func:`float_column`). In a formatting thread: the
+        column copies, too, run beside the caller's computing (the chunk's arrays are only read)."""
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
+        arrays = self._columns(chunk)
         batch = pa.RecordBatch.from_arrays([float_column(a) for a in arrays], names=self.columns)
         sink = pa.BufferOutputStream()
         pacsv.write_csv(batch, sink, self._options)
         return sink.getvalue()
 
     def write(self, chunk) -> None:
+        if self._pool is None:
+            raise RuntimeError("CsvResultWriter.write() outside its with block")
+        formatted = self._pool.submit(self._format, chunk)
+        self._pending.append(self._writer.submit(self._write_text, formatted))
+        while len(self._pending) > self.threads:
+            self._write_oldest()
+        self.rows += len(chunk["time"])
+
+    def _columns(self, chunk) -> list:
+        """The chunk's output columns, each a contiguous float64 array."""
         time = chunk["time"]
         if self.absolute_time and chunk.get("time_ns") is not None:
             time = np.asarray(chunk["time_ns"]) / 1e9
@@ -548,13 +560,7 @@ class CsvResultWriter:
         arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
         if len(arrays) != len(self.columns):
             raise ValueError(f"CsvResultWriter: {len(arrays)} columns for a header of {len(self.columns)}")
-        if self._pool is None:
-            raise RuntimeError("CsvResultWriter.write() outside its with block")
-        formatted = self._pool.submit(self._format, arrays)
-        self._pending.append(self._writer.submit(self._write_text, formatted))
-        while len(self._pending) > self.threads:
-            self._write_oldest()
-        self.rows += arrays[0].shape[0]
+        return arrays
 
     def _write_text(self, formatted) -> None:
         """In the file thread: the chunk's text, once formatted, to the file (chunks in order: one thread)."""

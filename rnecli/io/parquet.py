@@ -229,6 +229,20 @@ class ColumnarResultWriter:
         return self
 
     def write(self, chunk) -> None:
+        assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
+        # Building the columns (one transposing copy per quantity), encoding and writing the row
+        # group hold no GIL: a thread of its own does them, in order, while the caller computes the
+        # next chunk (whose arrays are new: this chunk's are only read); at most two chunks wait.
+        if self._thread is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._thread = ThreadPoolExecutor(1, thread_name_prefix="rnecli-columnar-writer")
+        self._pending.append(self._thread.submit(self._write_chunk, chunk))
+        while len(self._pending) > 2:
+            self._pending.popleft().result()  # re-raises a writing error in the caller's thread
+        self.rows += len(chunk["time"])
+
+    def _write_chunk(self, chunk) -> None:
         import pyarrow as pa
 
         time = chunk["time"]
@@ -245,19 +259,6 @@ class ColumnarResultWriter:
                 values = np.asarray(chunk[kind], float)
                 arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
         batch = pa.RecordBatch.from_arrays([float64_array(a) for a in arrays], schema=self._schema)
-        assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
-        # Encoding and writing a row group holds no GIL: a thread of its own does it, in order,
-        # while the caller computes the next chunk; at most two chunks wait (bounded memory).
-        if self._thread is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._thread = ThreadPoolExecutor(1, thread_name_prefix="rnecli-columnar-writer")
-        self._pending.append(self._thread.submit(self._write_batch, batch))
-        while len(self._pending) > 2:
-            self._pending.popleft().result()  # re-raises a writing error in the caller's thread
-        self.rows += batch.num_rows
-
-    def _write_batch(self, batch) -> None:
         assert self._writer is not None
         if self.parquet:
             self._writer.write_batch(batch, row_group_size=max(batch.num_rows, 1))
