@@ -242,9 +242,19 @@ class DtHistogram:
 
     def update(self, dt):
         ns = np.rint(dt * 1e9).astype(np.int64)
-        values, inverse = np.unique(np.concatenate([self.values, ns]), return_inverse=True)
-        weights = np.concatenate([self.counts, np.ones(ns.shape[0], dtype=np.int64)])
-        self.values, self.counts = values, np.bincount(inverse, weights=weights).astype(np.int64)
+        if ns.shape[0] == 0:
+            return
+        # The chunk's own distinct intervals first (one value, with no sort, for a uniform log), then
+        # merged with the few kept so far: the same counts as counting every interval one by one.
+        low, high = ns.min(), ns.max()
+        if low == high:
+            new_values, new_counts = ns[:1], np.array([ns.shape[0]], dtype=np.int64)
+        else:
+            new_values, new_counts = np.unique(ns, return_counts=True)
+        values, inverse = np.unique(np.concatenate([self.values, new_values]), return_inverse=True)
+        weights = np.concatenate([self.counts, new_counts])
+        self.values = values
+        self.counts = np.bincount(inverse, weights=weights, minlength=values.shape[0]).astype(np.int64)
 
     def median_ns(self):
         total = int(self.counts.sum())

@@ -210,3 +210,17 @@ def test_prefetched_keeps_order_errors_and_stops_with_its_consumer():
     time.sleep(0.2)
     assert len(produced) == count <= 4  # stopped within a couple of items of the consumer
     assert not any(t.name == "rnecli-reader" and t.is_alive() for t in threading.enumerate())
+
+
+def test_interval_histogram_counts_every_interval():
+    from rnecli.streaming import DtHistogram
+
+    rng = np.random.default_rng(3)
+    parts = [np.full(1000, 1e-3), np.round(rng.uniform(0.9e-3, 1.1e-3, 5000), 6), np.zeros(0), np.full(3, 2e-3)]
+    histogram = DtHistogram()
+    for part in parts:
+        histogram.update(part)
+    ns = np.rint(np.concatenate(parts) * 1e9).astype(np.int64)
+    values, counts = np.unique(ns, return_counts=True)
+    assert histogram.values.tolist() == values.tolist() and histogram.counts.tolist() == counts.tolist()
+    assert histogram.counts.dtype == np.int64
