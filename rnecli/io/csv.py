@@ -23,7 +23,7 @@ from .atomic import AtomicOutput
 # The floating base's and the loads' columns are parsed by io/table.py for every table format (names
 # kept importable from here).
 from .table import (BASE_COLUMNS, QUANTITIES, base_and_load_series, check_increasing, joint_series,  # noqa: F401
-                    parse_base_and_load_columns, rechunked)
+                    parse_base_and_load_columns, prefetched, rechunked)
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -280,8 +280,19 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             first_row += rows
             yield series
 
-    for series in rechunked(blocks_series(), chunk_rows):
+    # A file of several blocks is parsed a block ahead, on a thread of its own (see prefetched).
+    series_blocks = prefetched(blocks_series()) if _file_size(path) > 2 * block_size else blocks_series()
+    for series in rechunked(series_blocks, chunk_rows):
         yield _trajectory_chunk(series, 0, series["time"].shape[0], joints, source, file_joints, dialect)
+
+
+def _file_size(path) -> int:
+    import os
+
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
 
 
 #: Files at least this large are parsed with polars when it is installed (several times faster than
@@ -432,21 +443,38 @@ class CsvResultWriter:
         # computes the next ones; the texts are written in order. At most ``threads`` + 1 chunks are
         # in flight, so memory stays bounded whatever the file's length.
         self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rnecli-csv-writer")
+        # The texts are written to the file by one more thread, in order: a write of tens of MB
+        # (copying into the page cache, or waiting for a pipe's reader) holds no GIL, and the main
+        # thread reads and computes meanwhile instead of waiting for it (~15 % of a CSV run).
+        self._writer = ThreadPoolExecutor(1, thread_name_prefix="rnecli-csv-file")
+        self._failed = False  # a chunk failed to format or write: the later ones are not written
         self._pending = collections.deque()
         return self
 
-    def _format(self, arrays):
-        """One chunk's columns (contiguous float64 numpy arrays) as CSV text: shortest round-trip
-        doubles, with ``.0`` on those that would otherwise look like integers (see :func:`float_column`)."""
+    def _format(self, chunk):
+        """One chunk as CSV text: shortest round-trip doubles, with ``.0`` on those that would
+        otherwise look like integers (see :func:`float_column`). In a formatting thread: the
+        column copies, too, run beside the caller's computing (the chunk's arrays are only read)."""
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
+        arrays = self._columns(chunk)
         batch = pa.RecordBatch.from_arrays([float_column(a) for a in arrays], names=self.columns)
         sink = pa.BufferOutputStream()
         pacsv.write_csv(batch, sink, self._options)
         return sink.getvalue()
 
     def write(self, chunk) -> None:
+        if self._pool is None:
+            raise RuntimeError("CsvResultWriter.write() outside its with block")
+        formatted = self._pool.submit(self._format, chunk)
+        self._pending.append(self._writer.submit(self._write_text, formatted))
+        while len(self._pending) > self.threads:
+            self._write_oldest()
+        self.rows += len(chunk["time"])
+
+    def _columns(self, chunk) -> list:
+        """The chunk's output columns, each a contiguous float64 array."""
         time = chunk["time"]
         if self.absolute_time and chunk.get("time_ns") is not None:
             time = np.asarray(chunk["time_ns"]) / 1e9
@@ -461,17 +489,22 @@ class CsvResultWriter:
         arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
         if len(arrays) != len(self.columns):
             raise ValueError(f"CsvResultWriter: {len(arrays)} columns for a header of {len(self.columns)}")
-        if self._pool is None:
-            raise RuntimeError("CsvResultWriter.write() outside its with block")
-        self._pending.append(self._pool.submit(self._format, arrays))
-        while len(self._pending) > self.threads:
-            self._write_oldest()
-        self.rows += arrays[0].shape[0]
+        return arrays
+
+    def _write_text(self, formatted) -> None:
+        """In the file thread: the chunk's text, once formatted, to the file (chunks in order: one thread)."""
+        if self._failed:
+            return  # an earlier chunk failed: nothing after it is written (its error is raised in write/exit)
+        try:
+            text = formatted.result()
+            assert self._handle is not None  # set by __enter__, like the pending texts
+            self._handle.write(text)
+        except BaseException:
+            self._failed = True
+            raise
 
     def _write_oldest(self) -> None:
-        text = self._pending.popleft().result()  # re-raises a formatting error in the caller's thread
-        assert self._handle is not None  # set by __enter__, like the pending texts
-        self._handle.write(text)
+        self._pending.popleft().result()  # re-raises a formatting or writing error in the caller's thread
 
     def __exit__(self, exc_type, exc, tb):
         try:
@@ -483,8 +516,10 @@ class CsvResultWriter:
                 raise
             finally:
                 if self._pool is not None:
+                    self._failed = True  # (on error) the file thread writes nothing more
                     for future in self._pending:
                         future.cancel()
+                    self._writer.shutdown(wait=True)
                     self._pool.shutdown(wait=True)
         finally:
             self._output.__exit__(exc_type, exc, tb)

@@ -20,6 +20,7 @@ Units: SI, radians, as everywhere.
 
 from __future__ import annotations
 
+import collections
 import json
 from pathlib import Path
 from typing import Iterator
@@ -30,9 +31,9 @@ from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
 from ..trajectory import Trajectory
 from .atomic import AtomicOutput
-from .csv import parse_header, result_columns
+from .csv import float64_array, float64_view, parse_header, result_columns
 from .table import (QUANTITIES, base_and_load_fields, base_and_load_series, check_increasing, joint_series,
-                    parse_base_and_load_columns, rechunked)
+                    parse_base_and_load_columns, prefetched, rechunked)
 
 PARQUET_SUFFIXES = (".parquet",)
 ARROW_SUFFIXES = (".feather", ".arrow")
@@ -70,6 +71,14 @@ class _Source:
             kind = "Parquet" if _is_parquet(path) else "Arrow IPC (Feather)"
             raise InputError(self.path, None, f"not a readable {kind} file ({error})") from None
 
+    def rows(self) -> int | None:
+        """The file's row count when its footer says (Parquet, IPC file), else None (an IPC stream)."""
+        if self._parquet is not None:
+            return self._parquet.metadata.num_rows
+        if hasattr(self._ipc, "num_record_batches"):
+            return sum(self._ipc.get_batch(i).num_rows for i in range(self._ipc.num_record_batches))
+        return None
+
     def batches(self, columns: list[str], rows: int):
         if self._parquet is not None:
             yield from self._parquet.iter_batches(batch_size=max(rows, 1), columns=columns)
@@ -92,9 +101,10 @@ def _float_column(batch, name: str, source: str, first_row: int) -> np.ndarray:
     if values.null_count:
         bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
         raise InputError(source, f"row {first_row + bad}, column '{name}'", "expected a finite number, got a null")
-    if not pa.types.is_floating(values.type):
+    if values.type != pa.float64():  # integers, float32/16: converted by pyarrow (as numpy would)
         values = pc.cast(values, pa.float64())
-    return np.asarray(values.to_numpy(zero_copy_only=False), np.float64)
+    # A view of the column's buffer, not to_numpy: that imports pandas when it is installed (0.5 s).
+    return float64_view(values)
 
 
 def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
@@ -150,7 +160,10 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
             yield series
             first_row += rows
 
-    for series in rechunked(blocks_series(), chunk_rows):
+    # More than one row group's worth: decoded a block ahead, on a thread of its own (see prefetched).
+    rows = source.rows()
+    series_blocks = prefetched(blocks_series()) if rows is None or rows > chunk_rows else blocks_series()
+    for series in rechunked(series_blocks, chunk_rows):
         yield _chunk(series, 0, len(series["time"]), joints, name, file_joints)
 
 
@@ -189,14 +202,19 @@ class ColumnarResultWriter:
         self.metadata = dict(metadata or {})
         self.absolute_time = absolute_time
         self.parquet = _is_parquet(path)
-        # Parquet: snappy, its default (fast; float data compresses little anyway). Feather: lz4, pyarrow's default.
-        self.compression = compression or ("snappy" if self.parquet else "lz4")
+        # Uncompressed by default, both formats: measured float64 results compress by ~2 % (snappy:
+        # 228 MB against 232 MB for a 1e6-sample result) while compressing took 20-80 % longer to
+        # write and to read back; an uncompressed Feather file is also memory-mapped by its readers
+        # without a copy. (``compression`` "snappy", "lz4", "zstd" … still chooses one.)
+        self.compression = compression or "none"
         # Single columns after the per-joint ones, as in CSV: a floating base's base/force/x …, --centroidal's.
         self.scalars = tuple(scalars)
         self.columns = result_columns(self.joint_names, quantities=self.quantities, extra=self.extra,
                                       wrenches=wrenches, scalars=self.scalars)
         self._output = AtomicOutput(path)
         self._writer = None
+        self._thread = None  # the writing thread (see write)
+        self._pending: collections.deque = collections.deque()
         self.rows = 0
 
     def __enter__(self):
@@ -214,7 +232,7 @@ class ColumnarResultWriter:
                 self._writer = pq.ParquetWriter(handle, self._schema, compression=self.compression,
                                                 use_dictionary=False)
             else:
-                options = pa.ipc.IpcWriteOptions(compression=self.compression)
+                options = pa.ipc.IpcWriteOptions(compression=None if self.compression == "none" else self.compression)
                 self._writer = pa.ipc.new_file(handle, self._schema, options=options)
         except BaseException as error:
             self._output.__exit__(type(error), error, error.__traceback__)
@@ -222,30 +240,53 @@ class ColumnarResultWriter:
         return self
 
     def write(self, chunk) -> None:
+        assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
+        # Building the columns (one transposing copy per quantity), encoding and writing the row
+        # group hold no GIL: a thread of its own does them, in order, while the caller computes the
+        # next chunk (whose arrays are new: this chunk's are only read); at most two chunks wait.
+        if self._thread is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._thread = ThreadPoolExecutor(1, thread_name_prefix="rnecli-columnar-writer")
+        self._pending.append(self._thread.submit(self._write_chunk, chunk))
+        while len(self._pending) > 2:
+            self._pending.popleft().result()  # re-raises a writing error in the caller's thread
+        self.rows += len(chunk["time"])
+
+    def _write_chunk(self, chunk) -> None:
         import pyarrow as pa
 
         time = chunk["time"]
         if self.absolute_time and chunk.get("time_ns") is not None:
             time = np.asarray(chunk["time_ns"]) / 1e9
         arrays = [np.ascontiguousarray(time, dtype=float)]
+        # One transposing copy per quantity makes every column contiguous; each is then handed to
+        # pyarrow without a copy (float64_array; pa.array would copy the strided column, and
+        # import pandas).
         for quantity in self.quantities + self.extra:
-            values = np.asarray(chunk[quantity], float)
-            arrays += [values[:, k] for k in range(len(self.joint_names))]
+            arrays += list(np.asarray(chunk[quantity], float).T.copy())
         if self.wrenches:
             for kind in ("force", "moment"):
                 values = np.asarray(chunk[kind], float)
-                arrays += [values[:, k, a] for k in range(len(self.joint_names)) for a in range(3)]
+                arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
         arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
-        batch = pa.RecordBatch.from_arrays([pa.array(a) for a in arrays], schema=self._schema)
+        batch = pa.RecordBatch.from_arrays([float64_array(a) for a in arrays], schema=self._schema)
         assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
         if self.parquet:
             self._writer.write_batch(batch, row_group_size=max(batch.num_rows, 1))
         else:
             self._writer.write_batch(batch)
-        self.rows += batch.num_rows
 
     def __exit__(self, exc_type, exc, tb):
         try:
+            try:
+                while exc_type is None and self._pending:
+                    self._pending.popleft().result()
+            finally:
+                for future in self._pending:
+                    future.cancel()
+                if self._thread is not None:
+                    self._thread.shutdown(wait=True)
             if self._writer is not None:
                 self._writer.close()
         except BaseException as error:
