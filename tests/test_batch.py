@@ -404,10 +404,12 @@ def test_interrupted_run_leaves_no_partial_files(tmp_path, signum):
         while time.monotonic() < deadline and not any(out.glob("log*.csv.meta.json")):  # a first file done
             time.sleep(0.002)
         time.sleep(0.15)  # its result reaches the parent (a file takes ~50 ms here)
-        while time.monotonic() < deadline and not no_partials(out):  # and another one half-written
-            time.sleep(0.001)
+        half_written: list = []
+        while time.monotonic() < deadline and not half_written:  # and another one half-written
+            half_written = no_partials(out)  # looked at once: a second look may come after its rename
+            if not half_written:
+                time.sleep(0.001)
         assert process.poll() is None, process.communicate()
-        half_written = no_partials(out)
         process.send_signal(signum)
         _, stderr = process.communicate(timeout=60)
     finally:
