@@ -51,6 +51,9 @@ def test_cached_csv_run_imports_nothing_heavy(tmp_path):
     modules = imported_by(["torques", SAMPLE_DATA / "arm7.urdf", SAMPLE_DATA / "arm7_trajectory.csv",
                            "-o", tmp_path / "out.csv", "-q"], tmp_path)
     assert heavy(modules) == []
+    # pyarrow's CSV reader and writer, yes; not pyarrow.compute (~65 ms of wrappers made at import:
+    # the writer calls the compiled functions, rnecli.io.csv._compute_functions)
+    assert "pyarrow.csv" in modules and "pyarrow.compute" not in modules
 
 
 def test_cached_mcap_run_imports_nothing_heavy(tmp_path):

@@ -428,10 +428,10 @@ class CsvResultWriter:
         import collections
         from concurrent.futures import ThreadPoolExecutor
 
-        # float_column's pyarrow.compute is imported here, in the main thread, before any formatting
-        # thread: its first import in a thread late in a run, under a memory limit (`ulimit -v`),
-        # aborted the process (std::bad_alloc) instead of raising MemoryError (status 7).
-        import pyarrow.compute  # noqa: F401
+        # float_column's compute functions are imported here, in the main thread, before any
+        # formatting thread: their first import in a thread late in a run, under a memory limit
+        # (`ulimit -v`), aborted the process (std::bad_alloc) instead of raising MemoryError (status 7).
+        _compute_functions()
         import pyarrow.csv as pacsv
 
         header = header_line(self.columns)  # a bad name fails before the output is opened
@@ -535,14 +535,28 @@ def float_column(values: np.ndarray):
     value stay plain doubles (pyarrow formats them directly); the others become text, formatted
     by the same cast that pyarrow's CSV writer applies, so every other number is unchanged."""
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     array = float64_array(np.ascontiguousarray(values, dtype=np.float64))
     with np.errstate(invalid="ignore"):
         if not np.any(np.trunc(values) == values):  # nan and ±inf compare false or are skipped below
             return array
     # (No pyarrow scalar here, such as a ".0" argument: making one imports pandas.)
-    return pc.replace_substring_regex(pc.cast(array, pa.string()), pattern=r"^(-?[0-9]+)$", replacement=r"\1.0")
+    call, cast_options, replace_options = _compute_functions()
+    text = call("cast", [array], cast_options(pa.string()))
+    return call("replace_substring_regex", [text], replace_options(r"^(-?[0-9]+)$", r"\1.0"))
+
+
+def _compute_functions():
+    """pyarrow's ``call_function``, ``CastOptions`` and ``ReplaceSubstringOptions``. Why not
+    ``import pyarrow.compute``: that module makes a Python wrapper for each of its ~300 functions
+    at import, ~65 ms of every small run (issue 17's start-up budget); these three are the same
+    objects, defined in its compiled core ``pyarrow._compute`` (``pyarrow.compute`` re-exports them),
+    which imports in ~10 ms. The public module is the fallback should a pyarrow release move them."""
+    try:
+        from pyarrow._compute import CastOptions, ReplaceSubstringOptions, call_function
+    except ImportError:  # pragma: no cover - a pyarrow that no longer has the compiled module's names
+        from pyarrow.compute import CastOptions, ReplaceSubstringOptions, call_function
+    return call_function, CastOptions, ReplaceSubstringOptions
 
 
 def header_line(columns) -> bytes:
