@@ -127,6 +127,28 @@ def test_components_match_pinocchio_terms():
             np.testing.assert_allclose(ours[name][k], ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
 
 
+def test_noise_mass_matrices_match_pinocchio_crba():
+    """The noise estimate's M(q) (the run's own kernel, gravity subtracted again) equals Pinocchio's
+    CRBA, an independent algorithm, at every kept configuration."""
+    pin = pytest.importorskip("pinocchio")
+    from rnecli.analysis.noise import DerivativeNoise
+
+    rng = np.random.default_rng(11)
+    model = random_model(rng, n_moving=6, n_fixed=1, tree=False)
+    observer = DerivativeNoise(model, TorqueOptions(gravity=(0.3, -1.0, -9.81)))
+    configurations = rng.uniform(-np.pi, np.pi, (5, model.dof))
+    observer.configurations = list(configurations)
+    ours = observer.mass_matrices()
+    pm, v_index = pinocchio_model(model)
+    data = pm.createData()
+    for k, q in enumerate(configurations):
+        qp = np.empty(model.n_joints)
+        qp[v_index] = q
+        M = pin.crba(pm, data, qp)
+        M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(v_index, v_index)]
+        np.testing.assert_allclose(ours[k], M, rtol=1e-12, atol=1e-12 * np.abs(M).max())
+
+
 def test_cli_components_columns_sum_to_effort(tmp_path):
     out = tmp_path / "out.csv"
     result = run_cli("torques", TORSO, DATA / "torso_trajectory.csv", "-o", out, "--components", "-q",

@@ -169,12 +169,19 @@ class DerivativeNoise:
         return sigma
 
     def mass_matrices(self) -> np.ndarray:
-        """M(q) (K, dof, dof) at the kept configurations: τ(q, 0, e_j) with no gravity and no friction."""
+        """M(q) (K, dof, dof) at the kept configurations: τ(q, 0, e_j) − τ(q, 0, 0), no friction.
+
+        Why with the run's gravity, subtracted again, rather than with none: the N–E kernel is
+        traced and compiled per gravity (its constants are folded in), and a second kernel for
+        g = 0 cost ~40 ms of every small run; the run's own kernel is already built. The
+        difference loses at most the gravity torque's last bits (~1e-15 of it), nothing for an
+        estimate of noise."""
         from ..dynamics import inverse_dynamics
 
-        dof = self.model.dof
-        q = np.repeat(np.array(self.configurations), dof, axis=0)
-        unit = np.tile(np.eye(dof), (len(self.configurations), 1))
+        dof, K = self.model.dof, len(self.configurations)
+        # K·dof rows with q̈ = e_j, then K rows with q̈ = 0 (gravity alone)
+        q = np.concatenate([np.repeat(np.array(self.configurations), dof, axis=0), np.array(self.configurations)])
+        unit = np.concatenate([np.tile(np.eye(dof), (K, 1)), np.zeros((K, dof))])
         base = None
         if self.model.floating:
             # The joints' block of M: the base held still (identity pose, no motion) while q̈ = e_j.
@@ -184,9 +191,10 @@ class DerivativeNoise:
             still = np.zeros((T, 3))
             base = BaseMotion(orientation=np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), angular_velocity=still,
                               linear_acceleration=still, angular_acceleration=still)
-        tau = inverse_dynamics(self.model, q, np.zeros_like(q), unit, gravity=(0.0, 0.0, 0.0), friction=False,
+        tau = inverse_dynamics(self.model, q, np.zeros_like(q), unit, gravity=self.options.gravity, friction=False,
                                base=base).tau
-        return tau.reshape(len(self.configurations), dof, dof).transpose(0, 2, 1)  # [k, i, j] = M_ij
+        columns = tau[:K * dof].reshape(K, dof, dof) - tau[K * dof:, None, :]  # [k, j, i] = M_ij
+        return columns.transpose(0, 2, 1)  # [k, i, j] = M_ij
 
     def torque_noise(self, sigma_qdd: np.ndarray) -> np.ndarray:
         """σ_τ per joint for independent q̈ noise ``sigma_qdd`` (3.65): the RMS over the run's

@@ -6,6 +6,8 @@ them, so ``rnecli --help`` stays fast."""
 
 from __future__ import annotations
 
+from collections.abc import MutableMapping
+
 import click
 
 from .. import __version__
@@ -14,12 +16,6 @@ from ..errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_CLUSTER, EXIT_HANGU
                       EXIT_USAGE, ClusterError, InfeasibleError, InputError, OutputError, Terminated,
                       resource_reason)
 from .common import detach_stdout, exit_process, handle_signals, os_error_line
-from .batch import batch as batch_command
-from .excite import excite_command
-from .identify import identify_command
-from .info import info as info_command
-from .retime import retime_command
-from .torques import torques as torques_command
 
 __all__ = ["main", "RnecliGroup", "EXIT_STATUSES"]
 
@@ -133,6 +129,43 @@ def main():
     """
 
 
-for command in (info_command, torques_command, batch_command, retime_command, identify_command,
-                excite_command):
-    main.add_command(command)
+class LazyCommands(MutableMapping):
+    """The group's commands by name, each one's module imported the first time it is asked for.
+
+    Why: a run of one command then imports that command's module and what it needs, not every
+    other command's too (~15 ms of a small run, issue 17's start-up budget); ``--help`` asks for
+    every command's short help and so imports them all, as before. Entries: name → (module in
+    this package, attribute)."""
+
+    def __init__(self, specs: dict[str, tuple[str, str]]):
+        self._specs: dict[str, tuple[str, str] | None] = dict(specs)
+        self._loaded: dict[str, click.Command] = {}
+
+    def __getitem__(self, name: str) -> click.Command:
+        if name not in self._loaded:
+            spec = self._specs[name]  # KeyError for a name that is no command (click: "No such command")
+            assert spec is not None
+            import importlib
+
+            self._loaded[name] = getattr(importlib.import_module(spec[0], __name__), spec[1])
+        return self._loaded[name]
+
+    def __setitem__(self, name: str, command: click.Command) -> None:
+        self._specs[name] = None
+        self._loaded[name] = command
+
+    def __delitem__(self, name: str) -> None:
+        del self._specs[name]
+        self._loaded.pop(name, None)
+
+    def __iter__(self):
+        return iter(self._specs)
+
+    def __len__(self) -> int:
+        return len(self._specs)
+
+
+main.commands = LazyCommands({"info": (".info", "info"), "torques": (".torques", "torques"),
+                              "batch": (".batch", "batch"), "retime": (".retime", "retime_command"),
+                              "identify": (".identify", "identify_command"),
+                              "excite": (".excite", "excite_command")})
