@@ -89,39 +89,9 @@ def write_standing_csv(path, model, T, *, loads=()):
 # ----- /tf with a floating base --------------------------------------------------------------------
 
 
-def decoded(path, topics):
-    """{topic: [(log_time, message)]} through the mcap reader and mcap-ros2-support's decoder."""
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
-    out: dict = {t: [] for t in topics}
-    with open(path, "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-        for _, channel, message, value in reader.iter_decoded_messages(topics=list(topics)):
-            out[channel.topic].append((message.log_time, value))
-    return out
-
-
-def composed(static, transforms, root):
-    """Each frame's pose (R, p) in ``root``, composing the parent→child transforms."""
-    from rnecli.transforms import quaternion_to_rotation
-
-    edges = {}
-    for t in list(static) + list(transforms):
-        tr, rot = t.transform.translation, t.transform.rotation
-        edges[t.child_frame_id] = (t.header.frame_id, quaternion_to_rotation([rot.x, rot.y, rot.z, rot.w]),
-                                   np.array([tr.x, tr.y, tr.z]))
-    poses = {root: (np.eye(3), np.zeros(3))}
-
-    def pose(frame):
-        if frame not in poses:
-            parent, R, p = edges[frame]
-            Rp, pp = pose(parent)
-            poses[frame] = (Rp @ R, Rp @ p + pp)
-        return poses[frame]
-    for frame in edges:
-        pose(frame)
-    return poses
+# The mcap-ros2-support reading and the composition of /tf transforms of the fixed-base /tf tests.
+from test_mcap_tf import decoded  # noqa: E402
+from test_mcap_tf import world_poses as composed  # noqa: E402
 
 
 def cli(*args):
