@@ -475,18 +475,8 @@ class CsvResultWriter:
 
     def _columns(self, chunk) -> list:
         """The chunk's output columns, each a contiguous float64 array."""
-        time = chunk["time"]
-        if self.absolute_time and chunk.get("time_ns") is not None:
-            time = np.asarray(chunk["time_ns"]) / 1e9
-        arrays = [np.ascontiguousarray(time, dtype=float)]
-        for quantity in self.quantities + self.extra:
-            values = np.asarray(chunk[quantity], dtype=float)
-            arrays += list(values.T.copy())  # one transposing copy: every column contiguous
-        if self.wrenches:
-            for kind in ("force", "moment"):
-                values = np.asarray(chunk[kind], dtype=float)
-                arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
-        arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
+        arrays = result_arrays(chunk, self.quantities + self.extra, wrenches=self.wrenches, scalars=self.scalars,
+                               absolute_time=self.absolute_time)
         if len(arrays) != len(self.columns):
             raise ValueError(f"CsvResultWriter: {len(arrays)} columns for a header of {len(self.columns)}")
         return arrays
@@ -524,6 +514,26 @@ class CsvResultWriter:
         finally:
             self._output.__exit__(exc_type, exc, tb)
         return False
+
+
+def result_arrays(chunk, quantities, *, wrenches=False, scalars=(), absolute_time=False) -> list:
+    """A result chunk's columns in :func:`result_columns`' order, each a contiguous float64 array:
+    time (``time_ns`` / 1e9 with ``absolute_time`` when the chunk has it), each (T, n) quantity's
+    joints, the wrench components (joint-major, x y z) and the ``scalars`` columns. One transposing
+    copy per quantity makes every column contiguous, so a writer hands each to pyarrow without a
+    copy (shared by the CSV and the Parquet/Feather writers)."""
+    time = chunk["time"]
+    if absolute_time and chunk.get("time_ns") is not None:
+        time = np.asarray(chunk["time_ns"]) / 1e9
+    arrays = [np.ascontiguousarray(time, dtype=float)]
+    for quantity in quantities:
+        arrays += list(np.asarray(chunk[quantity], dtype=float).T.copy())
+    if wrenches:
+        for kind in ("force", "moment"):
+            values = np.asarray(chunk[kind], dtype=float)
+            arrays += list(values.reshape(values.shape[0], -1).T.copy())
+    arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in scalars]
+    return arrays
 
 
 def float_column(values: np.ndarray):

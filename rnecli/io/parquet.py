@@ -31,7 +31,7 @@ from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
 from ..trajectory import Trajectory
 from .atomic import AtomicOutput
-from .csv import float64_array, float64_view, parse_header, result_columns
+from .csv import float64_array, float64_view, parse_header, result_arrays, result_columns
 from .table import (QUANTITIES, base_and_load_fields, base_and_load_series, check_increasing, joint_series,
                     parse_base_and_load_columns, prefetched, rechunked)
 
@@ -256,20 +256,10 @@ class ColumnarResultWriter:
     def _write_chunk(self, chunk) -> None:
         import pyarrow as pa
 
-        time = chunk["time"]
-        if self.absolute_time and chunk.get("time_ns") is not None:
-            time = np.asarray(chunk["time_ns"]) / 1e9
-        arrays = [np.ascontiguousarray(time, dtype=float)]
-        # One transposing copy per quantity makes every column contiguous; each is then handed to
-        # pyarrow without a copy (float64_array; pa.array would copy the strided column, and
-        # import pandas).
-        for quantity in self.quantities + self.extra:
-            arrays += list(np.asarray(chunk[quantity], float).T.copy())
-        if self.wrenches:
-            for kind in ("force", "moment"):
-                values = np.asarray(chunk[kind], float)
-                arrays += list(values.reshape(values.shape[0], -1).T.copy())  # joint-major, x y z
-        arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in self.scalars]
+        # Each column contiguous, handed to pyarrow without a copy (float64_array; pa.array would
+        # copy a strided column, and import pandas).
+        arrays = result_arrays(chunk, self.quantities + self.extra, wrenches=self.wrenches, scalars=self.scalars,
+                               absolute_time=self.absolute_time)
         batch = pa.RecordBatch.from_arrays([float64_array(a) for a in arrays], schema=self._schema)
         assert self._writer is not None, "ColumnarResultWriter: use it in a with block"
         if self.parquet:
