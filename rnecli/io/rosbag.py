@@ -156,13 +156,18 @@ class _RosbagsLog:
 
     def raw_messages(self, channel_ids) -> Iterator[tuple[int, int, bytes]]:
         """(channel id, log time ns, CDR bytes) in log-time order."""
+        return self._messages(channel_ids, self._to_cdr)
+
+    def _messages(self, channel_ids, convert=None) -> Iterator[tuple[int, int, bytes]]:
+        """(channel id, log time ns, the stored bytes, or ``convert(connection, raw)``) in log-time order;
+        a damaged file is an error, or with ``salvage`` the end of the messages (``damage`` says why)."""
         ids = {v.id: k for k, v in self._connections.items()}  # rosbags' connection id → ours
         wanted = [c for k, c in self._connections.items() if channel_ids is None or k in set(channel_ids)]
         if not wanted:
             return
         try:
             for connection, timestamp, raw in self._reader.messages(connections=wanted):
-                yield ids[connection.id], int(timestamp), self._to_cdr(connection, raw)
+                yield ids[connection.id], int(timestamp), raw if convert is None else convert(connection, raw)
         except Exception as error:  # rosbags' own errors for a damaged file
             description = f"damaged bag ({type(error).__name__}: {error})"
             if not self.salvage:
@@ -173,7 +178,7 @@ class _RosbagsLog:
     def batches(self, channel_ids, *, batch_messages: int = BATCH_MESSAGES):
         pending: list = []
         # ROS 1: gather the raw bytes and convert the JointStates of a whole batch at once.
-        messages = self._ros1_messages(channel_ids) if self.kind == "ros1" else self.raw_messages(channel_ids)
+        messages = self._messages(channel_ids) if self.kind == "ros1" else self.raw_messages(channel_ids)
         for message in messages:
             pending.append(message)
             if len(pending) >= batch_messages:
@@ -181,22 +186,6 @@ class _RosbagsLog:
                 pending = []
         if pending:
             yield self._finish(_batch(pending))
-
-    def _ros1_messages(self, channel_ids) -> Iterator[tuple[int, int, bytes]]:
-        """(channel id, log time ns, ROS 1 bytes) in log-time order."""
-        ids = {v.id: k for k, v in self._connections.items()}
-        wanted = [c for k, c in self._connections.items() if channel_ids is None or k in set(channel_ids)]
-        if not wanted:
-            return
-        try:
-            for connection, timestamp, raw in self._reader.messages(connections=wanted):
-                yield ids[connection.id], int(timestamp), raw
-        except Exception as error:  # rosbags' own errors for a damaged file
-            description = f"damaged bag ({type(error).__name__}: {error})"
-            if not self.salvage:
-                raise InputError(self.path, None, description + "; --salvage processes the messages before the "
-                                 "damage") from None
-            self.damage = description
 
     def _finish(self, batch):
         """A batch as CDR: ROS 1 JointStates converted many at a time (:func:`ros1_joint_states_to_cdr`),
