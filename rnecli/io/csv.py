@@ -143,6 +143,26 @@ def float64_array(values: np.ndarray):
     return pa.Array.from_buffers(pa.float64(), values.shape[0], [None, pa.py_buffer(values)])
 
 
+def joint_layout(header, source, *, require_time=True, joint_names=None):
+    """A table's joint columns (:func:`parse_header`), kept to ``joint_names`` when given:
+    ``(time column, layout, every joint of the file, the joints used, present)`` with ``present``
+    {quantity: given for every joint used} for the derivatives. A derivative given for some joints
+    only is an error naming the first joint without it (shared by the CSV and Parquet readers)."""
+    time_column, layout = parse_header(header, source, require_time=require_time)
+    file_joints = tuple(layout["position"])
+    if joint_names is not None:
+        wanted = set(joint_names)
+        layout = {q: {j: c for j, c in columns.items() if j in wanted} for q, columns in layout.items()}
+    joints = tuple(layout["position"])
+    present = {q: all(j in layout[q] for j in joints) and bool(layout[q]) for q in QUANTITIES[1:]}
+    for quantity in QUANTITIES[1:]:
+        if layout[quantity] and not present[quantity]:
+            missing = [j for j in joints if j not in layout[quantity]]
+            raise InputError(source, "header", f"has {quantity} columns but none for joint '{missing[0]}' "
+                             f"(give {quantity}/<joint> for every joint, or for none)")
+    return time_column, layout, file_joints, joints, present
+
+
 def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool = True,
                     joint_names=None, time_unit: str | None = None) -> Iterator[Trajectory]:
     """Yield the trajectory in a CSV file as consecutive :class:`Trajectory` chunks.
@@ -168,21 +188,11 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
     # Other tools' exports: their header mapped onto rnecli's names once, before any number is parsed.
     dialect = interpret_csv(path, read_header(path), time_unit=time_unit, require_time=require_time)
     header = list(dialect.columns)
-    time_column, layout = parse_header(header, source, require_time=require_time)
-    file_joints = tuple(layout["position"])
-    if joint_names is not None:
-        wanted = set(joint_names)
-        layout = {q: {j: c for j, c in columns.items() if j in wanted} for q, columns in layout.items()}
-    joints = tuple(layout["position"])
+    time_column, layout, file_joints, joints, present = joint_layout(header, source, require_time=require_time,
+                                                                     joint_names=joint_names)
     used = ([time_column] if time_column else []) + [c for q in QUANTITIES for c in layout[q].values()]
     base, loads = parse_base_and_load_columns(header, source)
     used += [c for group in base.values() for c in group] + [c for g in loads.values() for c in g if c]
-    present = {q: all(j in layout[q] for j in joints) and bool(layout[q]) for q in QUANTITIES[1:]}
-    for quantity in QUANTITIES[1:]:
-        if layout[quantity] and not present[quantity]:
-            missing = [j for j in joints if j not in layout[quantity]]
-            raise InputError(source, "header", f"has {quantity} columns but none for joint '{missing[0]}' "
-                             f"(give {quantity}/<joint> for every joint, or for none)")
     column_types = {c: pa.float64() for c in used}
     # Nanosecond stamps are parsed as int64: float64 keeps only 256 ns of an epoch stamp, too coarse for
     # the derivatives of a kHz log. time is then seconds since the first sample, time_ns the stamps.

@@ -31,7 +31,7 @@ from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
 from ..trajectory import Trajectory
 from .atomic import AtomicOutput
-from .csv import float64_array, float64_view, parse_header, result_arrays, result_columns
+from .csv import float64_array, float64_view, joint_layout, result_arrays, result_columns
 from .table import (QUANTITIES, base_and_load_fields, base_and_load_series, check_increasing, joint_series,
                     parse_base_and_load_columns, prefetched, rechunked)
 
@@ -119,18 +119,8 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
     source = _Source(path)
     name = source.path
     header = list(source.schema.names)
-    time_column, layout = parse_header(header, name, require_time=require_time)
-    file_joints = tuple(layout["position"])
-    if joint_names is not None:
-        wanted = set(joint_names)
-        layout = {q: {j: c for j, c in columns.items() if j in wanted} for q, columns in layout.items()}
-    joints = tuple(layout["position"])
-    present = {q: all(j in layout[q] for j in joints) and bool(layout[q]) for q in QUANTITIES[1:]}
-    for quantity in QUANTITIES[1:]:
-        if layout[quantity] and not present[quantity]:
-            missing = [j for j in joints if j not in layout[quantity]]
-            raise InputError(name, "header", f"has {quantity} columns but none for joint '{missing[0]}' "
-                             f"(give {quantity}/<joint> for every joint, or for none)")
+    time_column, layout, file_joints, joints, present = joint_layout(header, name, require_time=require_time,
+                                                                     joint_names=joint_names)
     used = ([time_column] if time_column else []) + [layout[q][j] for q in QUANTITIES
                                                      if q == "position" or present[q] for j in joints]
     # A floating base's and the loads' columns: the CSV reader's parsing (io/table.py), the same checks.
