@@ -4,6 +4,7 @@ chunks, the float64 round trip, and atomic output."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 
 import numpy as np
@@ -186,6 +187,33 @@ def test_atomic_output(tmp_path):
     with pytest.raises(InputError, match="folder .* does not exist"):
         with AtomicOutput(tmp_path / "missing" / "x.csv"):
             pass
+
+
+def test_atomic_output_writes_large_buffers_in_pieces_intact(tmp_path, monkeypatch):
+    """A large write reaches the file whole, in calls of at most ``_WRITE_PIECE`` bytes (large calls
+    are slow and erratic on Linux with large page-cache folios, see io.atomic), from any buffer."""
+    from rnecli.io import atomic
+
+    class Recorder(io.BytesIO):
+        calls: list[int] = []
+
+        def write(self, data):
+            self.calls.append(memoryview(data).nbytes)
+            return super().write(data)
+
+    monkeypatch.setattr(atomic, "_WRITE_PIECE", 1000)
+    data = np.random.default_rng(3).integers(0, 256, 4321, dtype=np.uint8).tobytes()
+    words = np.arange(700, dtype=np.float64)  # a buffer of 8-byte items: pieces counted in bytes
+    recorder = Recorder()
+    handle = atomic._GuardedFile(recorder, "x")
+    assert handle.write(data) == 4321 and handle.write(memoryview(words)) == words.nbytes
+    assert handle.write(b"tail") == 4
+    assert recorder.getvalue() == data + words.tobytes() + b"tail"
+    assert Recorder.calls == [1000] * 4 + [321] + [1000] * 5 + [600] + [4]
+    target = tmp_path / "big.bin"  # and through a real file
+    with AtomicOutput(target) as file:
+        file.write(data)
+    assert target.read_bytes() == data
 
 
 def test_run_writes_results_and_metadata_sidecar(tmp_path, sample_data):

@@ -116,6 +116,15 @@ def active_transaction() -> OutputTransaction | None:
     return _active.get()
 
 
+#: The largest piece handed to one ``write`` call. Why: for a large write, Linux (6.x, ext4 and
+#: others with large folios) puts the data in large page-cache folios, which need contiguous
+#: free memory; on a virtual machine whose memory is backed on first touch (and after a while on
+#: any long-running host) that memory is often fresh, and writing 540 MiB in 4–9 MiB calls took
+#: 0.4–8 s of system time here, against 0.15–0.27 s, every time, in calls of 256 KiB–1 MiB
+#: (``bench/write_sizes.py``). A CSV chunk's text is ~9 MiB.
+_WRITE_PIECE = 1 << 18
+
+
 class _GuardedFile:
     """A binary file whose ``OSError``s (``BrokenPipeError`` aside: a reader that stopped is not a
     failure to write) become :class:`OutputError` naming the output."""
@@ -126,7 +135,14 @@ class _GuardedFile:
 
     def write(self, data) -> int:
         try:
-            return self._raw.write(data)
+            view = memoryview(data)
+            if view.nbytes <= _WRITE_PIECE:
+                return self._raw.write(data)
+            if view.ndim != 1 or view.itemsize != 1:
+                view = view.cast("B")
+            for start in range(0, view.nbytes, _WRITE_PIECE):
+                self._raw.write(view[start:start + _WRITE_PIECE])
+            return view.nbytes
         except BrokenPipeError:
             raise
         except (OSError, ValueError) as error:  # ValueError: written after the file was closed
