@@ -49,6 +49,27 @@ def test_polars_text_is_the_reference_text_for_every_kind_of_double():
     assert b"".join(text(arrays)) == reference_bytes(arrays)
 
 
+@pytest.mark.parametrize("share", [0.0, 1e-4, 3e-3, 0.2, 1.0])
+def test_sparse_and_dense_suspect_cells_give_the_reference_text(share):
+    """A typical log has a few suspect cells in most columns (the NaN-marking path), a column of tiny
+    values makes every cell suspect (column by column): either way the reference bytes."""
+    from rnecli.io import csv_text
+
+    text = polars_formatter(reference_text)
+    assert text is not None
+    rng = np.random.default_rng(int(share * 1e4))
+    n = 70_000  # several of polars' write pieces: a marker near a piece edge is found (or gone around)
+    arrays = [np.sin(np.arange(n) * 1e-3 + k) * 10.0 ** (k - 2) for k in range(6)]
+    tricky = hostile_doubles(rng, 2000)
+    tricky = tricky[suspect_cells(tricky)]  # NaN, ±inf and both bands, only
+    for values in arrays:
+        cells = rng.random(n) < share
+        values[cells] = rng.choice(tricky, int(cells.sum()))
+    dense = sum(int(suspect_cells(a).sum()) for a in arrays) > csv_text.DENSE_SHARE * n * len(arrays)
+    assert dense == (share >= 0.2)
+    assert b"".join(text(arrays)) == reference_bytes(arrays)
+
+
 def test_suspect_cells_cover_every_difference():
     """Outside the suspect cells polars' own text of a double is the reference text (the claim the
     formatter rests on), on doubles polars formats differently nearby."""

@@ -57,6 +57,11 @@ def suspect_cells(values: np.ndarray) -> np.ndarray:
     return _SUSPECT_EXPONENTS[(values.view(np.uint64) >> np.uint64(52)) & np.uint64(0x7FF)]
 
 
+#: Above this share of a chunk's cells suspect, the chunk's columns with suspect cells are cast to
+#: text whole instead (a column of tiny values makes every cell suspect; see ``text``).
+DENSE_SHARE = 1 / 64
+
+
 def polars_formatter(reference: Callable) -> Callable | None:
     """A function ``arrays -> [bytes, ...]`` writing float64 columns as CSV rows (no header), the
     text in pieces to be written in order, in the
@@ -77,18 +82,64 @@ def _make_formatter(reference: Callable) -> Callable | None:
     except ImportError:
         return None
 
-    def text(arrays: Sequence[np.ndarray]) -> list[bytes]:
+    def by_columns(arrays: Sequence[np.ndarray], suspects: Sequence[np.ndarray]) -> list[bytes]:
+        """Every column by polars, a column with suspect cells as text with those cells replaced."""
         columns = []
-        for k, values in enumerate(arrays):
-            values = np.ascontiguousarray(values, dtype=np.float64)
+        for k, (values, suspect) in enumerate(zip(arrays, suspects)):
             series = pl.Series(f"c{k}", values)
-            suspect = np.flatnonzero(suspect_cells(values))
-            if suspect.size:  # those cells as the reference writes them, the others as polars does
-                series = series.cast(pl.String).scatter(suspect, pl.from_arrow(reference(values[suspect])))
+            cells = np.flatnonzero(suspect)
+            if cells.size:  # those cells as the reference writes them, the others as polars does
+                series = series.cast(pl.String).scatter(cells, pl.from_arrow(reference(values[cells])))
             columns.append(series)
+        return _polars_csv(pl.DataFrame(columns))
+
+    def text(arrays: Sequence[np.ndarray]) -> list:
+        arrays = [np.ascontiguousarray(values, dtype=np.float64) for values in arrays]
+        suspects = [suspect_cells(values) for values in arrays]
+        count = sum(int(np.count_nonzero(suspect)) for suspect in suspects)
+        if count == 0:
+            return _polars_csv(pl.DataFrame([pl.Series(f"c{k}", v) for k, v in enumerate(arrays)]))
+        if count > DENSE_SHARE * sum(values.shape[0] for values in arrays):
+            return by_columns(arrays, suspects)
+        # Few suspect cells (a typical log has a few in most columns, near zero crossings): polars
+        # writes the whole chunk as floats with each suspect cell made NaN, and the cells' reference
+        # texts then take the place of the "NaN"s, in row-major order. No other cell can write "NaN":
+        # every NaN is suspect, and the text of a number has no N in it. Why not ``by_columns``:
+        # formatting every value of a column twice (as text, then written) nearly doubled the
+        # formatting of such a chunk.
+        rows, columns, texts = [], [], []
+        marked = []
+        for k, (values, suspect) in enumerate(zip(arrays, suspects)):
+            cells = np.flatnonzero(suspect)
+            if cells.size:
+                rows.append(cells)
+                columns.append(np.full(cells.size, k))
+                texts += reference(values[cells]).to_pylist()
+                values = values.copy()
+                values[cells] = np.nan
+            marked.append(pl.Series(f"c{k}", values))
+        order = np.lexsort((np.concatenate(columns), np.concatenate(rows)))  # by row, then column
+        replacements = [texts[k].encode() for k in order.tolist()]
+        # The text in place, as slices of polars' pieces: joining or splitting the ~9 MB of a chunk
+        # copies it into fresh memory, which cost more than the rest of this here.
+        pieces: list = []
+        found = 0
+        for piece in _polars_csv(pl.DataFrame(marked)):
+            view, start = memoryview(piece), 0
+            while found < count:
+                at = piece.find(b"N", start)  # one byte: memchr, ~10× faster than finding "NaN"
+                if at < 0 or piece[at:at + 3] != b"NaN":
+                    break
+                pieces += (view[start:at], replacements[found])
+                found, start = found + 1, at + 3
+            pieces.append(view[start:])
+        if found != count:  # a "NaN" across two pieces: never guessed at, done the other way
+            return by_columns(arrays, suspects)
+        return pieces
+
+    def _polars_csv(frame) -> list[bytes]:
         sink = _Pieces()
-        pl.DataFrame(columns).write_csv(sink, include_header=False,  # type: ignore[call-overload]  # a file-like
-                                        quote_style="never", line_terminator="\n")
+        frame.write_csv(sink, include_header=False, quote_style="never", line_terminator="\n")
         return sink.pieces
 
     try:
