@@ -372,9 +372,71 @@ def compile_program(program: Program) -> Kernel:
         array, *index = name.split("_")
         prelude.append(f"    {name} = {array}[{':, ' if array in ('bf', 'bm') else ''}{', '.join(index)}]")
     source = "\n".join(prelude + ["    " + line for line in lines]) + "\n"
-    namespace = {"_add": np.add, "_sub": np.subtract, "_mul": np.multiply, "_neg": np.negative,
-                 "_tan": np.tan, "_div": np.divide, "_copyto": np.copyto}
-    namespace.update({name: np.array(value) for value, name in constants.items()})
-    exec(compile(source, "<rnecli rnea kernel>", "exec"), namespace)
-    return Kernel(cast(Callable[..., None], namespace["kernel"]), n_buffers, len(lines), source, tuple(ops),
+    function = _Deferred(source, constants, tuple(ops), names)
+    return Kernel(cast(Callable[..., None], function), n_buffers, len(lines), source, tuple(ops),
                   tuple(program.inputs))
+
+
+#: Calls of a kernel run op by op (:class:`_Deferred`) before its source is compiled.
+INTERPRETED_CALLS = 8
+_NUMPY = {"_add": np.add, "_sub": np.subtract, "_mul": np.multiply, "_neg": np.negative, "_tan": np.tan,
+          "_div": np.divide, "_copyto": np.copyto}
+
+
+class _Deferred:
+    """A kernel's function: its first :data:`INTERPRETED_CALLS` calls run its operations from
+    ``ops`` one by one, then its source is compiled and runs. Why: compiling the source of a robot's
+    kernel (~1000 lines) takes ~15 ms, more than a small run's whole dynamics; running the same
+    operations from data costs ~1.5 ms more per call than the compiled function, so a short run never
+    compiles and a long one compiles after a few blocks. Both make the same numpy calls on the same
+    operands (constants as the same 0-d arrays) in the same order: the same bits."""
+
+    def __init__(self, source: str, constants: dict, ops: tuple, names: list):
+        self._source, self._ops, self._names = source, ops, names
+        # constants: {value: name}, as the source names them. The same 0-d arrays both ways; a value
+        # equal to another (-0.0 and 0.0) is the one the source names, as a dict lookup finds it.
+        self._by_value = {value: np.array(value) for value in constants}
+        self._constants = {name: self._by_value[value] for value, name in constants.items()}
+        self._calls = 0
+        self._compiled: Callable[..., None] | None = None
+
+    def _compile(self) -> Callable[..., None]:
+        if self._compiled is None:  # (two threads may both compile: the same function either way)
+            namespace: dict = dict(_NUMPY)
+            namespace.update(self._constants)
+            exec(compile(self._source, "<rnecli rnea kernel>", "exec"), namespace)
+            self._compiled = namespace["kernel"]
+        return self._compiled
+
+    def __call__(self, q, qd, qdd, g, bf, bm, tau, fo, mo, W) -> None:
+        if self._compiled is not None or self._calls >= INTERPRETED_CALLS:
+            return self._compile()(q, qd, qdd, g, bf, bm, tau, fo, mo, W)
+        self._calls += 1
+        arrays = {"q": q, "qd": qd, "qdd": qdd, "g": g, "bf": bf, "bm": bm, "tau": tau, "fo": fo, "mo": mo}
+        rows: dict = {f"w{k}": row for k, row in enumerate(W)}
+        for name in self._names:  # as the source's prelude: q_3 = q[3]; bf_3_1 = bf[:, 3, 1]; fo_3_1 = fo[3, 1]
+            array, *index = name.split("_")
+            at = tuple(int(i) for i in index)
+            rows[name] = arrays[array][(slice(None), *at) if array in ("bf", "bm") else at]
+        by_value = self._by_value
+        ufuncs = _INTERPRETED
+
+        def operand(a):
+            if isinstance(a, str):
+                return rows[a]
+            constant = by_value.get(a)  # (a NaN is no dict key: its own 0-d array, the same value)
+            return np.array(a) if constant is None else constant
+        for kind, args in self._ops:
+            if kind == "copyto":
+                np.copyto(rows[args[0]], operand(args[1]))
+            elif kind == "negate_to":
+                np.negative(operand(args[0]), rows[args[1]])
+            elif kind == "fill":
+                rows[args[0]].fill(args[1])
+            else:
+                ufuncs[kind](*(operand(a) for a in args[:-1]), rows[args[-1]])
+        return None
+
+
+_INTERPRETED = {"add": np.add, "subtract": np.subtract, "multiply": np.multiply, "negative": np.negative,
+                "tan": np.tan, "divide": np.divide}
