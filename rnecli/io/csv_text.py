@@ -17,9 +17,10 @@ So the two texts are the same except for ``e = -6``, ``e ∈ [10, 15]`` and non-
 that can be there are found from the doubles' binary exponents alone (a superset: the bands
 ``[2^-21, 2^-15)`` ⊇ ``[9e-7, 2e-5)`` and ``[2^33, 2^55)`` ⊇ ``[9e9, 2e16)``, with margins for a
 shortest text that rounds up to the next power of ten, plus exponent 0x7ff), and only those are
-formatted the reference way, by pyarrow, and put in as text. A cell re-formatted needlessly is still
-the reference text, so the result is the reference text for every double, whatever the chunk length
-or thread count.
+formatted the reference way, by pyarrow, and put in: few of them (the usual case) in place of NaN
+markers in polars' float text, many (a column of tiny values) into their columns cast to text. A cell
+re-formatted needlessly is still the reference text, so the result is the reference text for every
+double, whatever the chunk length or thread count.
 
 Trust, then verify: before polars formats anything in a process, :func:`polars_formatter` formats a
 probe of tricky doubles (every decimal exponent of a double, 1 to 17 digits, signed zeros,
