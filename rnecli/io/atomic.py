@@ -135,9 +135,9 @@ class _GuardedFile:
 
     def write(self, data) -> int:
         try:
-            view = memoryview(data)
-            if view.nbytes <= _WRITE_PIECE:
-                return self._raw.write(data)
+            view = memoryview(data) if isinstance(data, (bytes, bytearray, memoryview)) else None
+            if view is None or view.nbytes <= _WRITE_PIECE or not view.c_contiguous:
+                return self._raw.write(data)  # (anything else as the file takes it, errors included)
             if view.ndim != 1 or view.itemsize != 1:
                 view = view.cast("B")
             for start in range(0, view.nbytes, _WRITE_PIECE):
