@@ -398,7 +398,7 @@ def test_6_out_of_memory_is_one_line(tmp_path, monkeypatch):
     assert files(tmp_path) == []
 
 
-@pytest.mark.parametrize("limit", [400_000, 600_000])
+@pytest.mark.parametrize("limit", [250_000, 300_000, 400_000, 600_000])
 def test_6_address_space_limit(tmp_path, limit):
     """`ulimit -v`: shared libraries that fail to map, threads that cannot start, MemoryError —
     whichever comes first, one line and status 7 (or a success), never a traceback."""
@@ -415,6 +415,42 @@ def test_6_address_space_limit(tmp_path, limit):
     if result.returncode:
         assert len(stderr.splitlines()) == 1 and "out of memory" in stderr, stderr
         assert files(tmp_path) == ["in.csv"]
+    if limit <= 300_000:  # too little for numpy and pyarrow: refused before they load (rnecli.resources)
+        assert result.returncode == EXIT_OUTPUT and "MiB left under it, rnecli needs about" in stderr, stderr
+
+
+@pytest.mark.parametrize("limit", [700_000, 800_000, 1_000_000])
+def test_6_address_space_limit_on_a_file_for_polars(tmp_path, limit):
+    """A CSV large enough for polars' parser and writer, under `ulimit -v`: polars (whose library alone
+    maps ~375 MiB, and which aborts the process when it cannot) is left out when it does not fit, and
+    the output is the same bytes; whatever happens, status 0 or 7 with one line, never an abort."""
+    rows = ARM7_TRAJECTORY.read_text().splitlines()
+    header, body = rows[0], rows[1:]
+    big = tmp_path / "in.csv"
+    with big.open("w") as handle:
+        handle.write(header + "\n")
+        for rep in range(70):  # ~24 MiB: above POLARS_FROM_BYTES
+            for k, row in enumerate(body):
+                cells = row.split(",")
+                cells[0] = repr(round((rep * len(body) + k) * 0.002, 6))
+                handle.write(",".join(cells) + "\n")
+    reference = tmp_path / "reference.csv"
+    free = subprocess.run([*RNECLI, "torques", str(ARM7), str(big), "-o", str(reference), "-q"],
+                          capture_output=True, cwd=ROOT)
+    assert free.returncode == 0, free.stderr.decode()
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (limit * 1024, limit * 1024))
+    out = tmp_path / "o.csv"
+    result = subprocess.run([*RNECLI, "torques", str(ARM7), str(big), "-o", str(out), "-q"],
+                            capture_output=True, cwd=ROOT, preexec_fn=cap)
+    stderr = result.stderr.decode()
+    assert result.returncode in (0, EXIT_OUTPUT), stderr
+    if result.returncode:
+        assert len(stderr.splitlines()) == 1 and "out of memory" in stderr, stderr
+        assert not out.exists()
+    else:
+        assert out.read_bytes() == reference.read_bytes()
 
 
 @pytest.mark.parametrize("target", ["o.csv", "o.mcap", "rerun", "batch"])

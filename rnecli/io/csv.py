@@ -315,10 +315,12 @@ POLARS_FROM_BYTES = 16 << 20
 def _use_polars(path) -> bool:
     import os
 
+    from ..resources import polars_fits
+
     if _POLARS_INHERITED:
         return False
     try:
-        return os.path.getsize(path) >= POLARS_FROM_BYTES
+        return os.path.getsize(path) >= POLARS_FROM_BYTES and polars_fits()  # (a tight `ulimit -v`: pyarrow)
     except OSError:
         return False
 
@@ -614,9 +616,12 @@ def _polars_wanted(cells: int) -> bool:
     """Whether a chunk of ``cells`` cells is for polars (see POLARS_WRITE_FROM_CELLS), without importing it."""
     import sys
 
+    from ..resources import polars_fits
+
     if _POLARS_INHERITED:
         return False
-    return cells >= POLARS_WRITE_FROM_CELLS or ("polars" in sys.modules and cells >= POLARS_WRITE_FROM_CELLS // 64)
+    wanted = cells >= POLARS_WRITE_FROM_CELLS or ("polars" in sys.modules and cells >= POLARS_WRITE_FROM_CELLS // 64)
+    return wanted and polars_fits()  # under a tight `ulimit -v`, pyarrow (the same bytes)
 
 
 #: True in a process forked from one that had imported polars: polars' thread pool (native threads,

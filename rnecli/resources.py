@@ -1,0 +1,49 @@
+"""What this process may still reserve under an address-space limit (``ulimit -v``, ``RLIMIT_AS``).
+
+Some libraries rnecli uses do not survive a failed reservation: OpenBLAS prints its own message
+and exits with status 1 when it cannot map its work buffer (at its first matrix product), polars
+aborts the process when its library cannot be mapped, pyarrow's C++ can abort on ``bad_alloc``.
+None of that is an error rnecli can catch and report as one line with status 7. So under a limit
+rnecli looks first: it refuses a run that cannot even load its libraries, and does without polars
+(whose results and bytes it does not depend on) when the limit leaves too little for it.
+
+The figures are address space (``VmSize``), not memory used, measured on Linux x86-64 with
+Python 3.11, numpy 2 and pyarrow 22: numpy maps ~85 MiB, pyarrow ~165 MiB, OpenBLAS's buffer
+32 MiB, polars ~375 MiB.
+"""
+
+from __future__ import annotations
+
+#: Address space a computing run needs after start-up: numpy, pyarrow, OpenBLAS's buffer, a margin.
+START_NEED = 330 << 20
+#: Address space polars needs to be imported (its library alone maps ~375 MiB), with a margin.
+POLARS_NEED = 450 << 20
+
+
+def address_space_headroom() -> int | None:
+    """Bytes this process may still map under its address-space limit (soft ``RLIMIT_AS`` minus
+    ``VmSize``), or None without a limit, or where that cannot be read (not Linux)."""
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft == resource.RLIM_INFINITY:
+            return None
+        with open("/proc/self/status", "rb") as status:
+            for line in status:
+                if line.startswith(b"VmSize:"):
+                    return soft - int(line.split()[1]) * 1024
+    except (ImportError, OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def polars_fits() -> bool:
+    """Whether polars may be imported here: no address-space limit, or room for it under the limit
+    (True when polars is imported already)."""
+    import sys
+
+    if "polars" in sys.modules:
+        return True
+    headroom = address_space_headroom()
+    return headroom is None or headroom >= POLARS_NEED
