@@ -47,3 +47,20 @@ def polars_fits() -> bool:
         return True
     headroom = address_space_headroom()
     return headroom is None or headroom >= POLARS_NEED
+
+
+#: Address space the Rerun SDK reserves once recording (its import ~1.4 GiB, a recording streaming
+#: to a file ~1.3 GiB more: its threads' arenas), with a margin. It aborts the process when it
+#: cannot have it (Rust's allocation failure), so a run with a recording checks first.
+RERUN_NEED = 2900 << 20
+
+
+def require_room(need: int, what: str, path) -> None:
+    """Raise :class:`~rnecli.errors.OutputError` for ``path`` (status 7, one line) when an address-space
+    limit leaves less than ``need`` bytes for ``what`` (a library that would abort the process)."""
+    headroom = address_space_headroom()
+    if headroom is not None and headroom < need:
+        from .errors import OutputError
+
+        raise OutputError(path, f"out of memory: the address-space limit (`ulimit -v`) leaves {max(headroom, 0) >> 20} "
+                                f"MiB, and {what} reserves about {need >> 20} MiB")

@@ -419,6 +419,19 @@ def test_6_address_space_limit(tmp_path, limit):
         assert result.returncode == EXIT_OUTPUT and "MiB left under it, rnecli needs about" in stderr, stderr
 
 
+def test_6_address_space_limit_with_a_rerun_recording(tmp_path):
+    """The Rerun SDK reserves ~2.7 GiB of address space and aborts the process without it: under a
+    smaller limit the run is refused before it loads, one line naming the recording, nothing written."""
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (1_500_000 * 1024, 1_500_000 * 1024))
+    result = subprocess.run([*RNECLI, "torques", str(ARM7), str(ARM7_TRAJECTORY), "-o", str(tmp_path / "o.csv"), "-q",
+                             "--rerun", str(tmp_path / "o.rrd")], capture_output=True, cwd=ROOT, preexec_fn=cap)
+    stderr = result.stderr.decode()
+    assert result.returncode == EXIT_OUTPUT and len(stderr.splitlines()) == 1, stderr
+    assert "o.rrd" in stderr and "the Rerun SDK reserves about" in stderr
+    assert files(tmp_path) == []
+
+
 @pytest.mark.parametrize("limit", [700_000, 800_000, 1_000_000])
 def test_6_address_space_limit_on_a_file_for_polars(tmp_path, limit):
     """A CSV large enough for polars' parser and writer, under `ulimit -v`: polars (whose library alone

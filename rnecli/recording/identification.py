@@ -26,6 +26,9 @@ class IdentificationRecording:
     """Streams (time, measured, before, after) blocks of one or more logs to ``path`` (an ``.rrd``)."""
 
     def __init__(self, model: RobotModel, path, *, decimate: int = 1, application_id: str = "rnecli"):
+        from ..resources import RERUN_NEED, require_room
+
+        require_room(RERUN_NEED, "the Rerun SDK", path)
         import rerun as rr  # heavy: only when a recording is asked for
 
         self._rr = rr

@@ -90,6 +90,9 @@ class RerunRecorder:
                 raise ViewerUnavailableError(f"cannot start the Rerun viewer: {problem}; "
                                              "write a file with --rerun FILE.rrd and open it where a "
                                              "display is available (rerun FILE.rrd)")
+        from ..resources import RERUN_NEED, require_room
+
+        require_room(RERUN_NEED, "the Rerun SDK", path if path is not None else "the Rerun viewer")
         import rerun as rr  # heavy: only when a recording is asked for
 
         self._rr = rr
