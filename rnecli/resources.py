@@ -16,8 +16,10 @@ from __future__ import annotations
 
 #: Address space a computing run needs after start-up: numpy, pyarrow, OpenBLAS's buffer, a margin.
 START_NEED = 330 << 20
-#: Address space polars needs to be imported (its library alone maps ~375 MiB), with a margin.
-POLARS_NEED = 450 << 20
+#: Address space polars needs: its library alone maps ~375 MiB, and its threads and the parsing of a
+#: block more (a run left with ~100 MiB after importing it hung in polars' ``read_csv``, seen under
+#: ``ulimit -v 500000``), with a margin.
+POLARS_NEED = 800 << 20
 
 
 def address_space_headroom() -> int | None:

@@ -409,7 +409,7 @@ def test_6_address_space_limit(tmp_path, limit):
     def cap():
         resource.setrlimit(resource.RLIMIT_AS, (limit * 1024, limit * 1024))
     result = subprocess.run([*RNECLI, "torques", str(ARM7), str(big), "-o", str(tmp_path / "o.csv"), "-q"],
-                            capture_output=True, cwd=ROOT, preexec_fn=cap)
+                            capture_output=True, cwd=ROOT, preexec_fn=cap, timeout=120)  # a hang fails
     stderr = result.stderr.decode()
     assert result.returncode in (0, EXIT_OUTPUT), stderr
     if result.returncode:
@@ -432,7 +432,7 @@ def test_6_address_space_limit_with_a_rerun_recording(tmp_path):
     assert files(tmp_path) == []
 
 
-@pytest.mark.parametrize("limit", [700_000, 800_000, 1_000_000])
+@pytest.mark.parametrize("limit", [700_000, 800_000, 1_000_000, 1_600_000])
 def test_6_address_space_limit_on_a_file_for_polars(tmp_path, limit):
     """A CSV large enough for polars' parser and writer, under `ulimit -v`: polars (whose library alone
     maps ~375 MiB, and which aborts the process when it cannot) is left out when it does not fit, and
@@ -456,7 +456,7 @@ def test_6_address_space_limit_on_a_file_for_polars(tmp_path, limit):
         resource.setrlimit(resource.RLIMIT_AS, (limit * 1024, limit * 1024))
     out = tmp_path / "o.csv"
     result = subprocess.run([*RNECLI, "torques", str(ARM7), str(big), "-o", str(out), "-q"],
-                            capture_output=True, cwd=ROOT, preexec_fn=cap)
+                            capture_output=True, cwd=ROOT, preexec_fn=cap, timeout=120)  # a hang fails
     stderr = result.stderr.decode()
     assert result.returncode in (0, EXIT_OUTPUT), stderr
     if result.returncode:

@@ -204,7 +204,13 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
                                    strings_can_be_null=False, quoted_strings_can_be_null=False)
     block_size = min(max(1 << 16, chunk_rows * 20 * len(used)), 1 << 26)  # bytes: about a chunk
     parse = pacsv.ParseOptions(newlines_in_values=False)
-    options = pacsv.ReadOptions(column_names=header, use_threads=True, block_size=block_size + 1)
+    # Under an address-space limit, one parsing thread: pyarrow's threaded parser holds several
+    # sub-blocks at once, and it aborts the process when one of their buffers cannot be allocated
+    # (an ARROW_CHECK in its CSV block parser: no error to report), so the less at once the better.
+    from ..resources import address_space_headroom
+
+    threads = address_space_headroom() is None
+    options = pacsv.ReadOptions(column_names=header, use_threads=threads, block_size=block_size + 1)
 
     # polars parses every used column as float64: not for integer nanosecond stamps (kept int64, exact).
     engine = _polars_parser(header, used) if _use_polars(path) and not integer_ns else None
@@ -252,7 +258,7 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             # pyarrow: the reference behaviour, and every message about a bad cell.
             read_options = options
             if long_line:  # a line longer than pyarrow's block would "straddle" two: make the block hold it
-                read_options = pacsv.ReadOptions(column_names=header, use_threads=True, block_size=len(block) + 1)
+                read_options = pacsv.ReadOptions(column_names=header, use_threads=threads, block_size=len(block) + 1)
             try:
                 table = pacsv.read_csv(pa.py_buffer(block), read_options=read_options, parse_options=parse,
                                        convert_options=convert)
