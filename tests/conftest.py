@@ -26,6 +26,17 @@ def assert_one_line_input_error(call, path, expected):
     assert message.startswith(f"{path}: ") and expected in message and "\n" not in message
 
 
+def kernel_variant(rng, T: int, n: int, variant: str) -> dict:
+    """``rnea`` keyword arguments of a kernel variant, random: "plain" (none), "loads" (body forces and
+    moments, (T, n, 3) each), "gravity series" (a (T, 3) gravity)."""
+    if variant == "loads":
+        return {"body_force": rng.normal(size=(T, n, 3)), "body_moment": rng.normal(size=(T, n, 3))}
+    if variant == "gravity series":
+        return {"gravity": rng.normal(0.0, 9.81, (T, 3))}
+    assert variant == "plain", variant
+    return {}
+
+
 def sample_robots(*suffixes):
     """Every sample robot file with one of ``suffixes``: new robots are covered automatically."""
     return sorted(p for s in suffixes for p in SAMPLE_DATA.glob(f"*{s}"))

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, SAMPLE_DATA
+from conftest import ROOT, SAMPLE_DATA, kernel_variant
 from rnecli.dynamics import BaseMotion, compiled, rnea
 from rnecli.dynamics.plan import plan_for
 from rnecli.dynamics.recursion import base_acceleration, kernel
@@ -69,11 +69,7 @@ def test_bit_identical_on_fixed_base_robots(cache, monkeypatch, robot, variant):
     rng = np.random.default_rng(7)
     T = 4 * 1024 + 3  # a partial vector at the end, and several blocks
     q, qd, qdd = _motion(rng, T, n)
-    kwargs: dict = {}
-    if variant == "loads":
-        kwargs = {"body_force": rng.normal(size=(T, n, 3)), "body_moment": rng.normal(size=(T, n, 3))}
-    if variant == "gravity series":
-        kwargs = {"gravity": rng.normal(0.0, 9.81, (T, 3))}
+    kwargs = kernel_variant(rng, T, n, variant)
     for wrenches in (True, False):
         reference, ours = _both(monkeypatch,
                                 lambda w=wrenches: rnea(model, q, qd, qdd, wrenches=w, block=1024, **kwargs))

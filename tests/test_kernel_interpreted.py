@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import ROOT, SAMPLE_DATA
+from conftest import ROOT, SAMPLE_DATA, kernel_variant
 from rnecli import tracer
 from rnecli.dynamics import BaseMotion, rnea
 from rnecli.dynamics.plan import plan_for
@@ -42,11 +42,7 @@ def test_interpreted_calls_give_the_compiled_bits(monkeypatch, robot, variant):
     q = rng.uniform(-np.pi, np.pi, (T, n))
     q[:4] = 0.0
     qd, qdd = rng.normal(size=(T, n)) * 2.0, rng.normal(size=(T, n)) * 5.0
-    kwargs: dict = {}
-    if variant == "loads":
-        kwargs = {"body_force": rng.normal(size=(T, n, 3)), "body_moment": rng.normal(size=(T, n, 3))}
-    if variant == "gravity series":
-        kwargs = {"gravity": rng.normal(0.0, 9.81, (T, 3))}
+    kwargs = kernel_variant(rng, T, n, variant)
     for wrenches in (True, False):
         def call(w=wrenches):
             return rnea(model, q, qd, qdd, wrenches=w, block=512, **kwargs)
