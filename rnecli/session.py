@@ -108,17 +108,28 @@ class DegreesHint:
     """Run observer: the largest |q| of each revolute (not continuous) joint, to catch a file in
     degrees read as radians — a full turn or more is not a revolute joint's range."""
 
-    def __init__(self, model):
+    def __init__(self, model, report=None):
+        """``report``: the run's :class:`~rnecli.analysis.accumulate.ReportAccumulator`, if it has one,
+        whose position peaks are read at the end instead of a second pass over every chunk's q."""
         kinds = [model.joint_kinds[i] for i in model.independent]
         self.names = model.independent_names
         self.revolute = np.array([k == "revolute" for k in kinds], dtype=bool)
-        self.peak = np.zeros(len(kinds))
+        self._peak = np.zeros(len(kinds))
+        self._report = report
+
+    @property
+    def peak(self) -> np.ndarray:
+        """The largest |q| of each joint so far (0 before any sample), rad."""
+        if self._report is None:
+            return self._peak
+        # The report's peaks of q and of −q: max |q| = max(max q, −min q), as on_chunk computes it.
+        return np.maximum(self._peak, np.maximum(self._report.max_q.value, self._report.min_q.value))
 
     def on_chunk(self, chunk) -> None:
-        if self.revolute.any():
+        if self._report is None and self.revolute.any():
             # max |q| as max(max q, −min q): the same value, without an |q| copy of the chunk.
             q = chunk.trajectory.position
-            self.peak = np.maximum(self.peak, np.maximum(column_max(q), -column_min(q)))
+            self._peak = np.maximum(self._peak, np.maximum(column_max(q), -column_min(q)))
 
     def finish(self, summary) -> None:
         pass

@@ -130,9 +130,25 @@ def test_degrees_hint_peak_is_the_largest_absolute_position():
     rng = np.random.default_rng(1)
     q = rng.normal(size=(500, model.dof)) * 4.0
     hint = DegreesHint(model)
-    trajectory = Trajectory(time=np.arange(500.0), joint_names=model.independent_names, position=q)
-    hint.on_chunk(TorqueChunk(trajectory, InverseDynamicsResult(np.zeros_like(q), None, None, None, None)))
-    assert hint.peak.tobytes() == np.maximum(0.0, np.abs(q).max(axis=0)).tobytes()
+    trajectory = Trajectory(time=np.arange(500.0), joint_names=model.independent_names, position=q,
+                            velocity=np.zeros_like(q))
+    chunk = TorqueChunk(trajectory, InverseDynamicsResult(np.zeros_like(q), None, None, None, None))
+    hint.on_chunk(chunk)
+    expected = np.maximum(0.0, np.abs(q).max(axis=0))
+    assert hint.peak.tobytes() == expected.tobytes()
+    # Reading the report's position peaks instead of a pass of its own: the same figures.
+    from rnecli.analysis.accumulate import ReportAccumulator
+
+    report = ReportAccumulator(model)
+    shared = DegreesHint(model, report)
+    assert shared.peak.tobytes() == np.zeros(model.dof).tobytes()  # before any sample
+    for a, b in ((0, 123), (123, 500)):
+        part = TorqueChunk(Trajectory(time=np.arange(a, b, dtype=float), joint_names=model.independent_names,
+                                      position=q[a:b], velocity=np.zeros_like(q[a:b])),
+                           InverseDynamicsResult(np.zeros_like(q[a:b]), None, None, None, None))
+        report.on_chunk(part)
+        shared.on_chunk(part)
+    assert np.array_equal(shared.peak, expected)
 
 
 @pytest.mark.parametrize("columns", [1, 2, 7, 28])

@@ -191,7 +191,7 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
                                  fit_friction=analysis.fit_friction_path is not None,
                                  progress=performance.show_progress(quiet), topics=mcap_in.topics,
                                  total=total if total is not None else (0 if window.selects else None))
-        degrees_hint = DegreesHint(model) if not options.degrees else None
+        degrees_hint = DegreesHint(model, session.accumulator) if not options.degrees else None
         plotter = plot.plotter(model, effort_margin=analysis.effort_margin, velocity_margin=analysis.velocity_margin,
                                title=f"{model.name}: {Path(str(trajectory)).name}")
         usage = InputUsage(model, trajectory, default_position=options.default_position) if verbose else None
