@@ -379,8 +379,8 @@ def compile_program(program: Program) -> Kernel:
 
 #: Calls of a kernel run op by op (:class:`_Deferred`) before its source is compiled.
 INTERPRETED_CALLS = 8
-_NUMPY = {"_add": np.add, "_sub": np.subtract, "_mul": np.multiply, "_neg": np.negative, "_tan": np.tan,
-          "_div": np.divide, "_copyto": np.copyto}
+_NUMPY: dict[str, Callable] = {"_add": np.add, "_sub": np.subtract, "_mul": np.multiply, "_neg": np.negative,
+                               "_tan": np.tan, "_div": np.divide, "_copyto": np.copyto}
 
 
 class _Deferred:
@@ -432,11 +432,10 @@ class _Deferred:
             elif kind == "negate_to":
                 np.negative(operand(args[0]), rows[args[1]])
             elif kind == "fill":
-                rows[args[0]].fill(args[1])
+                rows[args[0]].fill(operand(args[1]))  # (the source's constant: of ±0, the one it names)
             else:
                 ufuncs[kind](*(operand(a) for a in args[:-1]), rows[args[-1]])
         return None
 
 
-_INTERPRETED = {"add": np.add, "subtract": np.subtract, "multiply": np.multiply, "negative": np.negative,
-                "tan": np.tan, "divide": np.divide}
+_INTERPRETED = {kind: _NUMPY[name] for kind, name in _UFUNCS.items()}  # by operation: the same ufuncs

@@ -118,10 +118,11 @@ def active_transaction() -> OutputTransaction | None:
 
 #: The largest piece handed to one ``write`` call. Why: for a large write, Linux (6.x, ext4 and
 #: others with large folios) puts the data in large page-cache folios, which need contiguous
-#: free memory; on a virtual machine whose memory is backed on first touch (and after a while on
-#: any long-running host) that memory is often fresh, and writing 540 MiB in 4–9 MiB calls took
-#: 0.4–8 s of system time here, against 0.15–0.27 s, every time, in calls of 256 KiB–1 MiB
-#: (``bench/write_sizes.py``). A CSV chunk's text is ~9 MiB.
+#: free memory; on a virtual machine whose memory is backed on first touch that memory is often
+#: fresh, and writing 540 MiB in 4–9 MiB calls took 0.3–8 s of system time here, erratically,
+#: against a median of 0.14–0.28 s in calls of 64–256 KiB (``bench/write_sizes.py``; a cold host
+#: still makes the odd run slow at any size). A CSV chunk's text is ~9 MiB: a 1e6-sample CSV run's
+#: system time went from 5.5–8.1 s to 1.2–1.7 s.
 _WRITE_PIECE = 1 << 18
 
 
