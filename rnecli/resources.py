@@ -22,6 +22,33 @@ START_NEED = 330 << 20
 POLARS_NEED = 800 << 20
 
 
+def fit_to_address_space_limit() -> None:
+    """Under an address-space limit, reserve less of it, before any library that reserves it is
+    loaded (the console command calls this first). Each is a reservation of address space, not of
+    memory, that the limit counts all the same: pyarrow's default allocator (mimalloc) reserves
+    1 GiB at its first allocation, and glibc gives each thread that allocates a malloc arena of
+    64 MiB. A README run reserved 1.8 GB (``VmPeak``) for ~100 MB used; 0.76 GB with pyarrow on the
+    system allocator, 0.59 GB with two arenas at most as well. Without a limit nothing changes; a
+    value the user set for ``ARROW_DEFAULT_MEMORY_POOL`` is kept."""
+    import os
+
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        return
+    if soft == resource.RLIM_INFINITY:
+        return
+    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).mallopt(-8, 2)  # M_ARENA_MAX (glibc's malloc.h): two arenas at most
+    except (OSError, AttributeError):  # not glibc: its own allocator's rules apply
+        pass
+
+
 def address_space_headroom() -> int | None:
     """Bytes this process may still map under its address-space limit (soft ``RLIMIT_AS`` minus
     ``VmSize``), or None without a limit, or where that cannot be read (not Linux)."""

@@ -37,34 +37,6 @@ Exit statuses:
   {EXIT_BROKEN_PIPE}  standard output closed early (e.g. '-o - | head')"""
 
 
-def _fit_address_space_limit() -> None:
-    """Under an address-space limit (``ulimit -v``), reserve less of it, before any library that
-    reserves it is loaded. Each is a reservation of address space, not of memory, that the limit
-    counts all the same: pyarrow's default allocator (mimalloc) reserves 1 GiB at its first
-    allocation, and glibc gives each thread that allocates a malloc arena of 64 MiB. A README run
-    reserved 1.8 GB (VmPeak) for ~100 MB used; with pyarrow on the system allocator 0.76 GB. Under
-    ``ulimit -v 600000`` and CPU load the run then failed outside rnecli's error handling: pyarrow's
-    ``std::bad_alloc`` aborted it (status −6) or OpenBLAS printed its own message and exited 1,
-    instead of the run succeeding or ending with status 7 and one line. Without a limit nothing
-    changes. A value the user set for ``ARROW_DEFAULT_MEMORY_POOL`` is kept."""
-    import os
-    import resource
-
-    try:
-        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-    except (OSError, ValueError):
-        return
-    if soft == resource.RLIM_INFINITY:
-        return
-    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).mallopt(-8, 2)  # M_ARENA_MAX (glibc's malloc.h): two arenas at most
-    except (OSError, AttributeError):  # not glibc: its own allocator's rules apply
-        pass
-
-
 class RnecliGroup(click.Group):
     """Maps library errors to one line on standard error and a distinct exit status."""
 
@@ -95,7 +67,9 @@ class RnecliGroup(click.Group):
         # of interleaved runs); rnecli's arrays are streamed in cache-sized blocks, where huge pages
         # save little. A value the user set is kept.
         os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
-        _fit_address_space_limit()
+        from ..resources import fit_to_address_space_limit
+
+        fit_to_address_space_limit()
         try:
             status = self.main(*args, **kwargs)
         except SystemExit as exit:
