@@ -69,7 +69,7 @@ class RnecliGroup(click.Group):
         os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
         from ..resources import fit_to_address_space_limit
 
-        fit_to_address_space_limit()
+        fit_to_address_space_limit()  # under `ulimit -v`: reserve less of it, before the libraries load
         try:
             status = self.main(*args, **kwargs)
         except SystemExit as exit:
