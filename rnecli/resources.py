@@ -8,7 +8,7 @@ rnecli looks first: it refuses a run that cannot even load its libraries, and do
 (whose results and bytes it does not depend on) when the limit leaves too little for it.
 
 The figures are address space (``VmSize``), not memory used, measured on Linux x86-64 with
-Python 3.11, numpy 2 and pyarrow 22: numpy maps ~85 MiB, pyarrow ~165 MiB, OpenBLAS's buffer
+Python 3.11, numpy 2.4, pyarrow 26 and polars 2.2: numpy maps ~85 MiB, pyarrow ~165 MiB, OpenBLAS's buffer
 32 MiB, polars ~375 MiB.
 """
 
