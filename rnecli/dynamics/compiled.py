@@ -8,20 +8,17 @@ operations written as C, :data:`LANES_AVX2` samples at a time in one SIMD vector
 extensions), keep every intermediate in a register or on the stack.
 
 **Bit for bit the numpy kernel.** Every line of the numpy kernel becomes the same IEEE-754 operation
-on the same operands in the same order: + − × ÷ and negation are correctly rounded, so they give the
-same double whatever the instruction (SSE, AVX, a scalar unit). The build forbids what could change
-that: ``-ffp-contract=off`` (no fused multiply-add, which rounds once instead of twice) and no
-``-ffast-math`` (no reassociation, no flush of subnormals to zero). The one function that is not
-correctly rounded, ``tan`` (the joints' ``sincos``, one tan(q/2)), is not computed in C: numpy computes
-it on the block first, exactly as the numpy kernel does, and the C code reads it as an input.
+on the same operands in the same order (the build's flags: :mod:`rnecli.native`). The one function that
+is not correctly rounded, ``tan`` (the joints' ``sincos``, one tan(q/2)), is not computed in C: numpy
+computes it on the block first, exactly as the numpy kernel does, and the C code reads it as an input.
 Before a library is used, a process runs it once against the numpy kernel on :data:`CHECK_SAMPLES`
-samples and compares every output bit; one difference, and it is set aside (``<key>.bad``) for good.
+samples and compares every output bit.
 
 **When** (environment variable ``RNECLI_KERNEL``):
 
 * ``auto`` (the default): a call with enough work (:data:`MIN_WORK`) uses the compiled kernel if one
   is in the cache. If none is, and this process has worked the numpy kernel for :data:`COMPILE_WORK`
-  sample-lines (a tenth of a second or so: long runs only), it is built in a background thread while
+  sample-lines (a tenth of a second or so: long runs only), it is built in a background process while
   the numpy kernel goes on, and used from the next block once built and checked. Without a C
   compiler (``$CC``, else ``cc`` on the PATH), with ``RNECLI_NO_CACHE`` set, or when the build fails:
   the numpy kernel, silently — the results are the same.
@@ -29,32 +26,24 @@ samples and compares every output bit; one difference, and it is set aside (``<k
 * ``compiled``: built (and waited for) on the first call, and used for every call, whatever its
   length. A kernel that cannot be built is a warning, then the numpy kernel.
 
-**Cache.** ``$XDG_CACHE_HOME/rnecli/kernels/<key>.so`` (the model cache's folder,
-:mod:`rnecli.loaders.cache`), ``<key>`` a SHA-256 of the C text, the compiler command and flags, the
-machine architecture, the CPU's feature flags and :data:`FORMAT`. Built in a temporary folder, copied
-in under a temporary name and renamed: concurrent runs see a whole library or none; a lock file makes
-concurrent runs wait for one build instead of each doing its own. A shared library runs code when it is loaded,
-like Python's own ``__pycache__``: the folder is made private to the user (mode 0700).
+Building, caching (``$XDG_CACHE_HOME/rnecli/kernels/<key>.so``, the key covering the C text and
+:data:`FORMAT`), locking and cancelling: :class:`rnecli.native.Library`.
 """
 
 from __future__ import annotations
 
-import os
 import threading
-import time
 import warnings
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from .. import native
+from ..native import ENVIRONMENT, MODES, mode  # noqa: F401  (this module's switch: RNECLI_KERNEL)
 from ..tracer import Kernel
 
-# ctypes, subprocess, tempfile, hashlib … are imported where used: a small run (numpy kernel only)
-# imports this module and must not pay for them (~30 ms).
+# ctypes is imported where used: a small run (numpy kernel only) imports this module and must not pay for it.
 
-ENVIRONMENT = "RNECLI_KERNEL"
-MODES = ("auto", "numpy", "compiled")
 #: Bump when the generated C or the calling convention changes (older libraries then match no key).
 FORMAT = 1
 #: Samples per SIMD vector: 4 doubles on a CPU with AVX2 (one 256-bit register), else 2 (one SSE2 or NEON
@@ -70,15 +59,10 @@ MIN_WORK = 2e7
 #: mode: ~0.05–0.1 s of kernel time (100 000 samples of the 7-DOF arm), so a small run never invokes
 #: the compiler.
 COMPILE_WORK = 1e8
-#: -O1: the register allocator is most of a build and its time grows faster than the code; -O2 took 3×
-#: as long for a kernel no faster.
-FLAGS = ("-O1", "-ffp-contract=off", "-fno-fast-math", "-fno-strict-aliasing", "-fPIC", "-shared")
-NATIVE = "-march=native"  # dropped, and the build retried, by a compiler that refuses it
+#: Samples per call of the compiled kernel (and per pass of its numpy prelude, the tan rows).
+CALL_SAMPLES = 32768
 #: Samples of the self-check: two whole vectors and a partial one (the tail's clamped lanes).
 CHECK_SAMPLES = 2 * LANES_AVX2 + 3
-PROBE_EVERY = 0.25  # seconds between looks in the cache for a library another process is building
-BUILD_TIMEOUT = 900.0  # seconds; a 32-joint tree's kernel builds in 5–10
-ERROR_KEPT = 86400.0  # seconds a failed build is not retried in auto mode (a compiler may be installed since)
 
 _BINARY = {"add": "+", "subtract": "-", "multiply": "*", "divide": "/"}
 _UFUNCS = {"add": np.add, "subtract": np.subtract, "multiply": np.multiply, "divide": np.divide,
@@ -89,12 +73,6 @@ _SERIES = ("q", "qd", "qdd", "g", "bf", "bm")  # run_blocks' input series, in or
 def _is_slot(name) -> bool:
     """Whether an operand is a scratch row ``w<k>`` (inputs and outputs have an underscore)."""
     return isinstance(name, str) and name[:1] == "w" and name[1:].isdigit()
-
-
-def mode() -> str:
-    """``RNECLI_KERNEL``: auto (also when unset or unknown), numpy or compiled."""
-    value = os.environ.get(ENVIRONMENT, "").strip().lower()
-    return value if value in MODES else "auto"
 
 
 # --- the C text ------------------------------------------------------------------------------------
@@ -295,8 +273,12 @@ class Native:
         out_stride = np.ascontiguousarray(stride[n_in:])
         series = dict(zip(_SERIES, inputs))
         buffers: dict = {}  # block length → (tan rows, prelude rows): this call's own, so calls may run in threads
-        for first in range(start, stop, block):
-            last = min(first + block, stop)
+        # Longer than the numpy kernel's blocks: the C code keeps its intermediates in registers (the
+        # block length was for numpy's temporaries in cache), while the prelude's numpy calls cost
+        # about a microsecond each whatever their length (every sample is computed alone: the same bits).
+        span = max(block, CALL_SAMPLES)
+        for first in range(start, stop, span):
+            last = min(first + span, stop)
             size = last - first
             np.add(base[:n_in], first * 8 * stride[:n_in], out=in_addr[:n_in])
             np.add(base[n_in:], first * 8 * stride[n_in:], out=out_addr)
@@ -340,29 +322,7 @@ class Native:
         return tans
 
 
-# --- building, caching, checking -------------------------------------------------------------------
-
-
-def _cpu_features() -> str:
-    """The CPU's feature flags (Linux: the ``flags``/``Features`` line of /proc/cpuinfo), "" if unknown:
-    then the build is for the architecture's baseline, without -march=native."""
-    try:
-        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as info:
-            for line in info:
-                key, _, value = line.partition(":")
-                if key.strip() in ("flags", "Features"):
-                    return " ".join(sorted(set(value.split())))
-    except OSError:
-        pass
-    return ""
-
-
-def _compiler() -> list | None:
-    import shlex
-    import shutil
-
-    argv = shlex.split(os.environ.get("CC", "") or "cc")
-    return argv if argv and shutil.which(argv[0]) else None
+# --- loading, checking ---------------------------------------------------------------------------
 
 
 def _load(path: Path, translation: Translation) -> Native:
@@ -432,221 +392,11 @@ def self_check(native: Native, kernel: Kernel) -> bool:
     return True
 
 
-class _State:
-    """One kernel's compiled form in this process: loaded, being built, set aside, or not looked for."""
-
-    def __init__(self, kernel: Kernel):
-        import hashlib
-        import platform
-
-        from ..loaders.cache import cache_folder
-
-        self.kernel = kernel
-        self.lock = threading.Lock()
-        cpu = _cpu_features()
-        self.translation = Translation(kernel, LANES_AVX2 if "avx2" in cpu.split() else LANES_OTHER)
-        self.compiler = _compiler()
-        self.flags = (*FLAGS, NATIVE) if cpu else FLAGS
-        digest = hashlib.sha256(repr((FORMAT, self.compiler, self.flags, platform.machine(), cpu)).encode())
-        digest.update(self.translation.text.encode())
-        self.path = cache_folder() / "kernels" / f"{digest.hexdigest()}.so"
-        self.native: Native | None = None
-        self.failed: str | None = None  # why there is no compiled kernel in this process
-        self.builder: threading.Thread | None = None
-        self.process: Any = None  # this process's build (a subprocess.Popen), if it started one
-        self.scratch: str | None = None
-        self.work = 0.0
-        self.probed = -1e300
-
-    def probe(self) -> Native | None:
-        """The cached library, loaded and checked, if there is one (looked for at most every PROBE_EVERY s)."""
-        now = time.monotonic()
-        if now - self.probed < PROBE_EVERY:
-            return None
-        self.probed = now
-        bad = self.path.with_suffix(".bad")
-        if bad.exists():
-            self.failed = "its compiled kernel failed the bit-identity check"
-            return None
-        if not self.path.exists():
-            return None
-        try:
-            native = _load(self.path, self.translation)
-        except OSError:  # truncated or foreign: rebuilt by whoever needs it next
-            try:
-                self.path.unlink()
-            except OSError:
-                pass
-            return None
-        if not self_check(native, self.kernel):
-            self.failed = "its compiled kernel failed the bit-identity check"
-            try:
-                bad.touch()
-            except OSError:
-                pass
-            return None
-        self.native = native
-        return native
-
-    def build(self, wait: bool) -> None:
-        """Start building the library into the cache, in a process of its own (it finishes and fills
-        the cache even if this run ends first), unless another process is building it; ``wait`` for it.
-        A failure leaves ``failed`` set, and ``<key>.error`` in the cache with the compiler's words."""
-        import json
-        import subprocess
-        import sys
-        import tempfile
-
-        if self.compiler is None:
-            self.failed = "no C compiler ($CC, or cc on the PATH)"
-            return
-        folder = self.path.parent
-        lock, error = self.path.with_suffix(".lock"), self.path.with_suffix(".error")
-        try:
-            folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-            if not wait and error.exists() and time.time() - error.stat().st_mtime < ERROR_KEPT:
-                self.failed = f"it failed to build recently (see {error})"
-                return
-            try:
-                held = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
-            except FileExistsError:  # another process builds it, or died building it
-                if not _stale(lock):
-                    if wait:
-                        self._wait_for_other(lock)
-                    return
-                held = os.open(lock, os.O_WRONLY | os.O_TRUNC)  # this process takes the build over
-            try:
-                scratch = tempfile.mkdtemp(prefix="rnecli-kernel-")
-                source = Path(scratch) / "kernel.c"
-                source.write_text(self.translation.text)
-                job = {"argv": [*self.compiler, *self.flags], "native": NATIVE, "source": str(source),
-                       "library": str(Path(scratch) / "kernel.so"), "target": str(self.path),
-                       "partial": str(folder / f".{self.path.name}.{os.getpid()}.partial"),
-                       "error": str(error), "lock": str(lock), "scratch": scratch, "timeout": BUILD_TIMEOUT}
-                process = subprocess.Popen([sys.executable, "-c", _BUILDER, json.dumps(job)],
-                                           stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                           stderr=subprocess.DEVNULL, start_new_session=True)
-                os.write(held, str(process.pid).encode())  # whose build it is: see _stale
-            finally:
-                os.close(held)
-            self.process, self.scratch = process, scratch
-        except OSError as failure:
-            self.failed = f"cannot build it: {failure}"
-            return
-        if wait:
-            process.wait()
-            self._after_build()
-        else:
-            def finish() -> None:
-                process.wait()
-                self._after_build()
-            self.builder = threading.Thread(target=finish, name="rnecli kernel build", daemon=True)
-            self.builder.start()
-
-    def _wait_for_other(self, lock: Path) -> None:
-        deadline = time.monotonic() + BUILD_TIMEOUT
-        while lock.exists() and not _stale(lock) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        self._after_build()
-
-    def cancel(self) -> None:
-        """Stop this process's build, if running (the run was interrupted): the compiler's whole
-        process group, then its lock and scratch folder (a killed builder cleans nothing up)."""
-        import shutil
-        import signal
-
-        process = self.process
-        if process is None or process.poll() is not None:
-            return
-        try:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=5)
-        except (OSError, ValueError, TimeoutError):
-            pass
-        lock = self.path.with_suffix(".lock")
-        try:
-            if lock.read_text().strip() == str(process.pid):
-                lock.unlink()
-        except OSError:
-            pass
-        if self.scratch:
-            shutil.rmtree(self.scratch, ignore_errors=True)
-
-    def _after_build(self) -> None:
-        error = self.path.with_suffix(".error")
-        if not self.path.exists() and error.exists():
-            lines = error.read_text(errors="replace").strip().splitlines()
-            self.failed = f"the C compiler failed: {lines[-1] if lines else '?'}"
-        self.probed = -1e300
-
-
-# The build, run as ``python -c`` in its own session: the compiler's output is copied into the cache
-# under a temporary name and renamed, or its complaint written to <key>.error; the lock goes last.
-_BUILDER = """
-import json, os, shutil, subprocess, sys
-job = json.loads(sys.argv[1])
-os.nice(5)  # behind the run that started it
-def note(text):
-    with open(job["error"] + ".partial", "w") as out:
-        out.write(text)
-    os.replace(job["error"] + ".partial", job["error"])
-def build(argv):
-    return subprocess.run(argv + ["-o", job["library"], job["source"]], stdin=subprocess.DEVNULL,
-                          capture_output=True, timeout=job["timeout"])
-try:
-    done = build(job["argv"])
-    if done.returncode != 0 and job["native"] in job["argv"]:  # a compiler without -march=native
-        done = build([a for a in job["argv"] if a != job["native"]])
-    if done.returncode == 0:
-        shutil.copyfile(job["library"], job["partial"])
-        os.replace(job["partial"], job["target"])
-    else:
-        note(done.stderr.decode(errors="replace")[-4000:] or f"exit status {done.returncode}")
-except Exception as failure:
-    note(f"{type(failure).__name__}: {failure}")
-finally:
-    shutil.rmtree(job["scratch"], ignore_errors=True)
-    try:
-        os.unlink(job["lock"])
-    except OSError:
-        pass
-"""
-
-
-def _stale(lock: Path) -> bool:
-    """Whether a build lock is left over: its builder (the pid it holds) is gone, it holds no pid
-    after a few seconds (its maker died between creating and writing it), or it is older than any
-    build takes."""
-    try:
-        text = lock.read_text().strip()
-        age = time.time() - lock.stat().st_mtime
-    except OSError:
-        return False  # gone meanwhile: the build ended
-    if age > BUILD_TIMEOUT:
-        return True
-    if not text.isdigit():
-        return age > 10.0
-    try:
-        os.kill(int(text), 0)
-    except ProcessLookupError:
-        return True
-    except OSError:  # alive, another user's
-        pass
-    return False
-
-
-def cancel_builds() -> None:
-    """Stop the builds this process started (on Ctrl-C or SIGTERM: an interrupted run leaves no
-    compiler running behind it; a run that ends normally lets its build finish and fill the cache)."""
-    for state in list(_states.values()):
-        state.cancel()
-
-
 _states: dict = {}
 _states_lock = threading.Lock()
 
 
-def _state(kernel: Kernel) -> _State | None:
+def _state(kernel: Kernel) -> native.Library | None:
     if not kernel.ops:
         return None
     key = kernel.source
@@ -656,17 +406,20 @@ def _state(kernel: Kernel) -> _State | None:
             state = _states.get(key)
             if state is None:
                 try:
-                    state = _State(kernel)
+                    translation = Translation(kernel, LANES_AVX2 if "avx2" in native.cpu_features().split()
+                                              else LANES_OTHER)
+                    state = native.Library(translation.text, what="compiled kernel", version=FORMAT,
+                                           load=lambda path: _load(path, translation),
+                                           check=lambda loaded: self_check(loaded, kernel))
                 except (ValueError, OSError, RuntimeError, KeyError):  # an operation without a C
                     return None  # translation, or no home folder for the cache: numpy only
                 _states[key] = state
     return state
 
 
-def _available() -> bool:
-    from ..loaders.cache import enabled
-
-    return enabled()
+def cancel_builds() -> None:
+    """Stop the builds this process started (:func:`rnecli.native.cancel_builds`: every library's)."""
+    native.cancel_builds()
 
 
 def prepare(kernel: Kernel, samples: int) -> None:
@@ -675,7 +428,7 @@ def prepare(kernel: Kernel, samples: int) -> None:
     chosen = mode()
     if chosen == "numpy" or (chosen == "auto" and samples * kernel.n_lines < MIN_WORK) or samples == 0:
         return
-    if not _available():
+    if not native.available():
         if chosen == "compiled":
             warnings.warn("RNECLI_KERNEL=compiled: the numpy kernel is used, the cache is off (RNECLI_NO_CACHE)",
                           RuntimeWarning, stacklevel=2)
@@ -684,15 +437,8 @@ def prepare(kernel: Kernel, samples: int) -> None:
     if state is None:
         return
     with state.lock:
-        state.work += samples * kernel.n_lines
-        idle = state.builder is None or not state.builder.is_alive()
-        if state.native is None and state.failed is None and idle and state.probe() is None and state.failed is None:
-            if chosen == "compiled":
-                state.build(wait=True)
-                state.probe()
-            elif state.work >= COMPILE_WORK and state.builder is None:
-                state.build(wait=False)
-        if chosen == "compiled" and state.native is None:
+        state.consider(samples * kernel.n_lines, COMPILE_WORK, chosen)
+        if chosen == "compiled" and state.loaded is None:
             warnings.warn(f"RNECLI_KERNEL=compiled: the numpy kernel is used, {state.failed or 'no library'}",
                           RuntimeWarning, stacklevel=2)
 
@@ -703,22 +449,24 @@ def ready(kernel: Kernel, samples: int) -> Native | None:
     if chosen == "numpy" or (chosen == "auto" and samples * kernel.n_lines < MIN_WORK) or samples == 0:
         return None
     state = _states.get(kernel.source)
-    if state is not None and state.native is not None:
-        return state.native
-    if not _available():
+    if state is not None and state.loaded is not None:
+        return state.loaded
+    if not native.available():
         return None
     state = _state(kernel)
     if state is None or state.failed is not None:
         return None
     with state.lock:
-        if state.native is None and state.failed is None:
+        if state.loaded is None and state.failed is None:
             state.probe()
-        return state.native
+        return state.loaded
 
 
 def forget() -> None:
     """Forget what this process knows of compiled kernels (for tests: a changed ``$CC`` or cache folder)."""
     with _states_lock:
+        for state in _states.values():
+            native.forget(state)
         _states.clear()
 
 
@@ -727,7 +475,7 @@ def status(kernel: Kernel) -> str:
     state = _states.get(kernel.source)
     if state is None:
         return "numpy kernel (not compiled in this process)"
-    if state.native is not None:
+    if state.loaded is not None:
         return f"compiled kernel {state.path}"
     if state.failed is not None:
         return f"numpy kernel: {state.failed}"
