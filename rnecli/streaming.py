@@ -122,7 +122,7 @@ class Trapezoid:
         # integral is), not pairwise over the chunk; :meth:`add_zeros` needs it.
         self.in_row_order = in_row_order
         self.total = np.zeros(n)
-        self._t = None
+        self._t: float | None = None
         self._f: np.ndarray | None = None
         self._sums: np.ndarray | None = None
         self._running: np.ndarray | None = None
@@ -189,6 +189,22 @@ class Trapezoid:
             self.add(time, np.zeros((time.shape[0], self.total.shape[0])))
             return
         self._t, self._f = time[-1], np.zeros(self.total.shape[0])
+
+    @property
+    def carried(self) -> tuple[float | None, np.ndarray | None]:
+        """The last sample added (its time, its values), carried to the next rows' first interval; (None,
+        None) before the first."""
+        return self._t, self._f
+
+    def carry(self, time: float, values: np.ndarray) -> None:
+        """Set the carried last sample: what :meth:`add` leaves when another code path (the compiled
+        report accumulation) has added the rows itself."""
+        self._t, self._f = time, values
+
+    def add_sum(self, running: np.ndarray) -> None:
+        """Add one chunk's running sum of terms, computed elsewhere in row order, to the total (what
+        :meth:`finish` adds)."""
+        self.total += running
 
     def finish(self) -> None:
         if self._rows:

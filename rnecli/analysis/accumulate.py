@@ -24,17 +24,28 @@ Definitions (all per independent joint, SI units; τ in N·m or N, q̇ in rad/s 
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import cast
+
 import numpy as np
 
+from .. import native
 from ..columns import column_sums
 from ..defaults import EFFORT_MARGIN, VELOCITY_MARGIN
 from ..errors import InputError
 from ..model import RobotModel
 from ..streaming import DtHistogram, FirstTime, Moments, Peak, Trapezoid, column_max, column_min
+from . import compiled
 from .report import JointReport, Report, ResidualReport, Violation, finite_or_none
 
 GAP_FACTOR = 1.5  # an interval longer than 1.5 × the median dt is a gap (a dropped sample gives 2×)
 SUB_BLOCK = 4096  # rows per pass of the per-sample statistics (the dynamics kernel's sub-chunk, too)
+#: In auto mode (``RNECLI_KERNEL``, :mod:`rnecli.native`) a chunk of fewer rows stays in numpy: loading and
+#: checking the compiled accumulation costs a few milliseconds, a small run's whole accumulation.
+MIN_ROWS = 8192
+#: Rows accumulated in numpy before the compiled accumulation is built in the background (auto mode):
+#: ~0.07 s of numpy work on a 7-DOF arm, so a small run never invokes the compiler.
+COMPILE_ROWS = 100_000
 
 # |τ|, |q̇|, P and q of a sub-block live in one (4, rows, dof) work array, each a contiguous (rows,
 # dof) block, so that their maxima are one reduction (long contiguous inner loops) and the minima of
@@ -114,6 +125,7 @@ class ReportAccumulator:
         self._bounds: np.ndarray | None = None  # (2, rows, dof): the lower and upper limits, row by row
         self._outside: np.ndarray | None = None  # (2, rows, dof) bool: below, above the limits
         self._effort_threshold = self.effort_margin * self.effort_limit
+        self._limits: np.ndarray | None = None  # the compiled path's thresholds and position limits
         self._velocity_threshold = self.velocity_margin * self.velocity_limit
         self.dof = n
         self.samples = 0
@@ -168,15 +180,9 @@ class ReportAccumulator:
         self.t_end = float(t[-1])
         self.samples += t.shape[0]
 
-        # The per-sample statistics, a sub-block of rows at a time: every temporary then stays in
-        # the CPU cache instead of streaming chunk-sized arrays through memory a dozen times (this
-        # was ~20 % of a CSV run). Peaks and first times do not depend on the split; the integrals
-        # carry their running sum from sub-block to sub-block, so every figure is the same bit for bit.
-        self._integrals.start()
-        for a in range(0, t.shape[0], SUB_BLOCK):
-            b = min(a + SUB_BLOCK, t.shape[0])
-            self._sub_block(t[a:b], tau[a:b], q[a:b], qd[a:b])
-        self._integrals.finish()
+        accumulate = LIBRARY.for_rows(t.shape[0])
+        if accumulate is None or not self._compiled_rows(accumulate, t, tau, q, qd):
+            self._numpy_rows(t, tau, q, qd)
 
         result = chunk.result
         if self.base_peak is not None and result.base_force is not None and result.base_moment is not None:
@@ -189,6 +195,57 @@ class ReportAccumulator:
             self.moments.update(traj.effort, tau)
         else:
             self.has_measured = False
+
+    def _numpy_rows(self, t, tau, q, qd, sub_block: int = SUB_BLOCK) -> None:
+        """The per-sample statistics of one chunk's rows, in numpy (the reference for the compiled path)."""
+        # A sub-block of rows at a time: every temporary then stays in the CPU cache instead of
+        # streaming chunk-sized arrays through memory a dozen times (this was ~20 % of a CSV run).
+        # Peaks and first times do not depend on the split; the integrals carry their running sum from
+        # sub-block to sub-block, so every figure is the same bit for bit.
+        self._integrals.start()
+        for a in range(0, t.shape[0], sub_block):
+            b = min(a + sub_block, t.shape[0])
+            self._sub_block(t[a:b], tau[a:b], q[a:b], qd[a:b])
+        self._integrals.finish()
+
+    def _state_arrays(self) -> dict:
+        """The state the compiled path reads and writes, by :data:`compiled.STATE` name."""
+        return {"peak_value": self.peaks.value, "peak_time": self.peaks.time,
+                "min_power_value": self.min_power.value, "min_power_time": self.min_power.time,
+                "max_q_value": self.max_q.value, "max_q_time": self.max_q.time,
+                "min_q_value": self.min_q.value, "min_q_time": self.min_q.time,
+                "first_effort": self.first_effort.time, "first_velocity": self.first_velocity.time,
+                "first_above": self.first_above.time, "first_below": self.first_below.time}
+
+    def _compiled_rows(self, accumulate: compiled.Accumulate, t, tau, q, qd, sub_block: int = SUB_BLOCK) -> bool:
+        """:meth:`_numpy_rows` by the compiled accumulation, the same bits; False (nothing done) when it
+        cannot read the arrays in place."""
+        n = self.dof
+        state = np.zeros(compiled.STATE_WORDS * n + 2)
+        for name, array in self._state_arrays().items():
+            start, width = compiled.STATE[name]
+            state[start * n:(start + width) * n] = array
+        carried_time, carried = self._integrals.carried
+        if carried_time is not None and carried is not None:
+            start, width = compiled.STATE["carried_values"]
+            state[start * n:(start + width) * n] = carried
+            state[-2:] = 1.0, carried_time
+        if self._limits is None:
+            self._limits = np.concatenate([np.broadcast_to(np.asarray(x, float), (n,)) for x in (
+                self._effort_threshold, self._velocity_threshold, self.lower, self.upper)])
+        if not accumulate(t, tau, q, qd, self._limits, state, sub_block):
+            return False
+        part = {name: state[start * n:(start + width) * n].copy() for name, (start, width) in compiled.STATE.items()}
+        self.peaks.value, self.peaks.time = part["peak_value"], part["peak_time"]
+        self.min_power.value, self.min_power.time = part["min_power_value"], part["min_power_time"]
+        self.max_q.value, self.max_q.time = part["max_q_value"], part["max_q_time"]
+        self.min_q.value, self.min_q.time = part["min_q_value"], part["min_q_time"]
+        self.first_effort.time, self.first_velocity.time = part["first_effort"], part["first_velocity"]
+        self.first_above.time, self.first_below.time = part["first_above"], part["first_below"]
+        if state[-2] != 0.0:
+            self._integrals.carry(float(state[-1]), part["carried_values"])
+        self._integrals.add_sum(part["running"])
+        return True
 
     def _sub_block(self, t, tau, q, qd) -> None:
         n, rows = self.dof, t.shape[0]
@@ -336,3 +393,71 @@ class ReportAccumulator:
                                        "peak_abs_moment_Nm": [float(v) for v in value[3:]],
                                        "peak_moment_time_s": [float(v) for v in time[3:]]}
         return self.report
+
+
+# --- the compiled path ------------------------------------------------------------------------------
+
+#: The compiled accumulation (:mod:`.compiled`), used for chunks of :data:`MIN_ROWS` rows or more.
+LIBRARY = native.FixedLibrary(compiled.TEXT, what="compiled report accumulation", version=compiled.FORMAT,
+                              load=compiled.load, check=lambda accumulate: self_check(accumulate),
+                              min_rows=MIN_ROWS, compile_rows=COMPILE_ROWS)
+
+
+def _check_inputs(n: int = 3, chunks: tuple[int, ...] = (500, 300, 419)):
+    """Chunks for the self-check: irregular times, ties of the peaks, exact zeros of both signs (a joint
+    at rest: P = ±0), excursions beyond every limit in later sub-blocks, a NaN in one column."""
+    total = sum(chunks)
+    k = np.arange(total, dtype=float)
+    t = np.cumsum(1e-3 * (1.0 + 0.25 * np.sin(0.37 * k))) + 2.0
+    t[10:40] = t[10] + 1e-3 * np.arange(30)  # a uniform stretch
+    tau = np.stack([3.0 * np.sin(0.11 * k + j) for j in range(n)], axis=1)
+    tau[:, 0] = np.round(tau[:, 0], 1)  # many exact ties of the peak
+    qd = np.stack([np.cos(0.07 * k + 2 * j) for j in range(n)], axis=1)
+    qd[200:230, 1] = 0.0  # at rest: P = −0 where τ < 0
+    tau[210:220, 1] = -0.0
+    q = np.stack([1.2 * np.sin(0.03 * k + j) for j in range(n)], axis=1)
+    tau[450, n - 1] = np.nan  # in the first chunk's second sub-block
+    rows = np.cumsum((0,) + chunks)
+    return [(t[a:b], tau[a:b], q[a:b], qd[a:b]) for a, b in zip(rows[:-1], rows[1:])]
+
+
+def _check_accumulator(n: int) -> ReportAccumulator:
+    model = SimpleNamespace(independent=np.arange(n), dof=n, independent_names=tuple(f"j{j}" for j in range(n)),
+                            is_prismatic=np.zeros(n, bool), effort_limit=np.array([2.9, 0.0, 2.5] * n)[:n],
+                            velocity_limit=np.array([0.95, 0.99, np.inf] * n)[:n],
+                            lower=np.array([-1.1, -np.inf, -1.19] * n)[:n], upper=np.array([1.15, 1.1, np.inf] * n)[:n],
+                            floating=False, mass=np.ones(n), base_link="base")
+    return ReportAccumulator(cast(RobotModel, model))
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit for bit, except that any NaN equals any NaN (their payloads carry nothing: a NaN is reported as null)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    nan = np.isnan(a)
+    return a.shape == b.shape and bool((nan == np.isnan(b)).all()) and np.array_equal(
+        a[~nan].view(np.int64), b[~nan].view(np.int64))
+
+
+CHECK_SUB_BLOCK = 64  # rows per sub-block in the self-check: several sub-blocks per chunk, in little time
+
+
+def self_check(accumulate: compiled.Accumulate) -> bool:
+    """Whether ``accumulate`` gives the numpy path's state bit for bit on :func:`_check_inputs`
+    (chunk by chunk, with the numpy path taking over for one chunk in the middle)."""
+    n = 3
+    reference, tested = _check_accumulator(n), _check_accumulator(n)
+    for number, (t, tau, q, qd) in enumerate(_check_inputs(n)):
+        reference._numpy_rows(t, tau, q, qd, CHECK_SUB_BLOCK)
+        if number == 1:
+            tested._numpy_rows(t, tau, q, qd, CHECK_SUB_BLOCK)
+        elif not tested._compiled_rows(accumulate, t, tau, q, qd, CHECK_SUB_BLOCK):
+            return False
+        expected, got = reference._state_arrays(), tested._state_arrays()
+        if not all(_same(expected[name], got[name]) for name in expected):
+            return False
+        if not _same(reference._integrals.total, tested._integrals.total):
+            return False
+        (t_a, f_a), (t_b, f_b) = reference._integrals.carried, tested._integrals.carried
+        if t_a != t_b or f_a is None or f_b is None or not np.array_equal(f_a, f_b):
+            return False
+    return True
