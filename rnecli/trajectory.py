@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import defaults
+from . import compiled_differences, defaults, native
 from .errors import InputError
 
 DERIVATIVE_METHODS = defaults.DERIVE_METHODS
@@ -184,9 +184,35 @@ def central_differences(time: np.ndarray, values: np.ndarray):
         raise ValueError("central differences need at least 3 samples")
     h1 = (t[1:-1] - t[:-2])[:, None]
     h2 = (t[2:] - t[1:-1])[:, None]
-    denom = h1 * h2 * (h1 + h2)
     first = np.empty_like(f)
     second = np.empty_like(f)
+    central = DIFFERENCES.for_rows(T) if f.ndim == 2 else None
+    if central is None or not central(t, f, first, second):
+        _interior_differences(f, h1, h2, first, second)
+    if T >= 4:
+        _correct_uneven_steps(t, f, h1[:, 0], h2[:, 0], second)
+    # One-sided, second order: at t_0 with h1 = t_1 − t_0, h2 = t_2 − t_1, and mirrored at the end.
+    a, b = t[1] - t[0], t[2] - t[1]
+    first[0] = ((a + b) ** 2 * (f[1] - f[0]) - a * a * (f[2] - f[0])) / (a * b * (a + b))
+    a, b = t[-1] - t[-2], t[-2] - t[-3]
+    first[-1] = ((a + b) ** 2 * (f[-1] - f[-2]) - a * a * (f[-1] - f[-3])) / (a * b * (a + b))
+    if T >= 4:
+        # One-sided, second order: the second derivative at the end of the cubic through the last
+        # four samples (copying the neighbour's value, as before, is only first order).
+        # The weights sum to 0 (a constant has f'' = 0): apply them to differences from the end value.
+        second[0] = _second_derivative_weights(t[:4], t[0])[1:] @ (f[1:4] - f[0])
+        second[-1] = _second_derivative_weights(t[-4:], t[-1])[:-1] @ (f[-4:-1] - f[-1])
+    else:
+        second[0] = second[1]  # three samples: the parabola's (constant) second derivative
+        second[-1] = second[-2]
+    return first, second
+
+
+def _interior_differences(f: np.ndarray, h1: np.ndarray, h2: np.ndarray, first: np.ndarray,
+                          second: np.ndarray) -> None:
+    """Rows 1 … T−2 of ``first`` and ``second`` by :func:`central_differences`' formulas, in numpy (the
+    reference for :mod:`rnecli.compiled_differences`); ``h1``, ``h2`` (T−2, 1) the steps before and after."""
+    denom = h1 * h2 * (h1 + h2)
     # Written on differences of f (the same formulas regrouped): a joint that holds still gets a
     # derivative of exactly 0, not ±1e-17 — which sign(q̇) in Coulomb friction would turn into ±c.
     # f'_i = ((h2²)(f_i − f_{i−1}) + (h1²)(f_{i+1} − f_i)) / denom and
@@ -216,23 +242,31 @@ def central_differences(time: np.ndarray, values: np.ndarray):
         np.subtract(xa, xb, out=xa)
         np.multiply(2.0, xa, out=xa)
         np.divide(xa, den, out=second[start + 1:stop + 1])
-    if T >= 4:
-        _correct_uneven_steps(t, f, h1[:, 0], h2[:, 0], second)
-    # One-sided, second order: at t_0 with h1 = t_1 − t_0, h2 = t_2 − t_1, and mirrored at the end.
-    a, b = t[1] - t[0], t[2] - t[1]
-    first[0] = ((a + b) ** 2 * (f[1] - f[0]) - a * a * (f[2] - f[0])) / (a * b * (a + b))
-    a, b = t[-1] - t[-2], t[-2] - t[-3]
-    first[-1] = ((a + b) ** 2 * (f[-1] - f[-2]) - a * a * (f[-1] - f[-3])) / (a * b * (a + b))
-    if T >= 4:
-        # One-sided, second order: the second derivative at the end of the cubic through the last
-        # four samples (copying the neighbour's value, as before, is only first order).
-        # The weights sum to 0 (a constant has f'' = 0): apply them to differences from the end value.
-        second[0] = _second_derivative_weights(t[:4], t[0])[1:] @ (f[1:4] - f[0])
-        second[-1] = _second_derivative_weights(t[-4:], t[-1])[:-1] @ (f[-4:-1] - f[-1])
-    else:
-        second[0] = second[1]  # three samples: the parabola's (constant) second derivative
-        second[-1] = second[-2]
-    return first, second
+
+
+def _check_differences(central: compiled_differences.Central) -> bool:
+    """Whether ``central`` gives :func:`_interior_differences`' bits on irregular steps (a uniform
+    stretch, a hold, a jump) with strided input and output."""
+    T = 67
+    k = np.arange(T, dtype=float)
+    t = np.cumsum(1e-3 * (1.0 + 0.3 * np.sin(1.7 * k))) + 5.0
+    t[20:30] = t[20] + 1e-3 * np.arange(10)
+    f = np.asfortranarray(np.stack([np.sin(0.2 * k), np.round(np.cos(0.1 * k), 2), 1e-9 * k ** 3], axis=1))
+    f[40:50, 1] = 0.25
+    h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
+    expected = np.zeros((2, T, 3))
+    got = np.zeros((3, 2, T)).transpose(1, 2, 0)  # strided rows
+    _interior_differences(f, h1, h2, expected[0], expected[1])
+    if not central(t, f, got[0], got[1]):
+        return False
+    return bool(np.array_equal(expected[:, 1:-1].view(np.int64), got[:, 1:-1].view(np.int64)))
+
+
+#: The compiled interior (:mod:`rnecli.compiled_differences`), for chunks of 8192 samples or more (auto
+#: mode, :mod:`rnecli.native`); built once a process has differentiated 100 000 samples in numpy.
+DIFFERENCES = native.FixedLibrary(compiled_differences.TEXT, what="compiled central differences",
+                                  version=compiled_differences.FORMAT, load=compiled_differences.load,
+                                  check=_check_differences, min_rows=8192, compile_rows=100_000)
 
 
 #: Rows per pass of :func:`central_differences` (its scratch arrays stay in the CPU cache).
