@@ -18,11 +18,12 @@ from typing import Sequence
 
 import numpy as np
 
+from .. import native
 from ..columns import scale_columns
 from ..defaults import GRAVITY
 from ..errors import InputError
 from ..model import RobotModel
-from . import pool
+from . import compiled_friction, pool
 from .blocks import BLOCK, run_blocks
 from .compiled import prepare as prepare_compiled
 from .kinematics import cross_rows
@@ -186,10 +187,14 @@ def start_workers(threads: int) -> None:
 def friction_torque(model: RobotModel, qd_full: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
     """(T, n) joint friction: viscous b_i q̇_i (3.26) plus Coulomb friction·sign(q̇_i), or with
     ``coulomb_velocity`` V > 0 (rad/s or m/s) the smooth friction·tanh(q̇_i/V) (3.62)."""
-    qd_full = np.asarray(qd_full, float)
+    return _friction(np.asarray(qd_full, float), model.damping, model.friction, coulomb_velocity)
+
+
+def _friction(qd: np.ndarray, damping, friction, coulomb_velocity: float = 0.0) -> np.ndarray:
+    """:func:`friction_torque` for viscous coefficients ``damping`` and Coulomb ``friction`` (n,)."""
     # b·q̇ + c·shape, the products in wide rows (scale_columns: the same bits as broadcasting).
-    viscous = scale_columns(qd_full, model.damping)
-    coulomb = scale_columns(coulomb_shape(qd_full, coulomb_velocity), model.friction)
+    viscous = scale_columns(qd, damping)
+    coulomb = scale_columns(coulomb_shape(qd, coulomb_velocity), friction)
     return np.add(viscous, coulomb, out=viscous)
 
 
@@ -199,6 +204,42 @@ def coulomb_shape(qd: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
     if coulomb_velocity > 0:
         return np.tanh(np.asarray(qd, float) / coulomb_velocity)
     return np.sign(qd)
+
+
+def _with_friction(model: RobotModel, tau: np.ndarray, qd: np.ndarray, coulomb_velocity: float) -> np.ndarray:
+    """``tau + friction_torque(model, qd, coulomb_velocity)``, bit for bit: by the compiled friction in
+    place (``tau``, the kernel's fresh output, is not shared) when it is there, for the sign form."""
+    if coulomb_velocity <= 0:
+        add = FRICTION.for_rows(tau.shape[0])
+        if add is not None and add(tau, qd, model.damping, model.friction):
+            return tau
+    return tau + friction_torque(model, qd, coulomb_velocity)
+
+
+def _check_friction(add: compiled_friction.Friction) -> bool:
+    """Whether ``add`` gives the numpy path's bits, on velocities of ±0, NaN and both signs and on torques
+    of ±0, with strided arrays."""
+    T, n = 40, 4
+    k = np.arange(T * n, dtype=float).reshape(T, n)
+    qd = np.asfortranarray(np.sin(0.77 * k) * 3.0)
+    qd[3], qd[4], qd[5, 1] = 0.0, -0.0, np.nan
+    tau = np.cos(0.31 * k) * 10.0
+    tau[6:9] = [0.0, -0.0, 0.0, -0.0]
+    damping, friction = np.array([0.0, 0.25, 1.5, -0.0]), np.array([0.0, 0.7, 0.0, 2.0])
+    expected = tau + _friction(qd, damping, friction)
+    got = np.asfortranarray(tau)
+    if not add(got, qd, damping, friction):
+        return False
+    nan = np.isnan(expected)
+    return bool((nan == np.isnan(got)).all() and np.array_equal(expected[~nan].view(np.int64),
+                                                                  got[~nan].view(np.int64)))
+
+
+#: The compiled friction (:mod:`.compiled_friction`), for calls of 8192 samples or more (auto mode,
+#: :mod:`rnecli.native`); built once a process has added friction to 100 000 samples in numpy.
+FRICTION = native.FixedLibrary(compiled_friction.TEXT, what="compiled friction", version=compiled_friction.FORMAT,
+                               load=compiled_friction.load, check=_check_friction, min_rows=8192,
+                               compile_rows=100_000)
 
 
 def joint_friction(model: RobotModel, qd: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
@@ -275,7 +316,7 @@ def inverse_dynamics(model: RobotModel, q, qd, qdd, *, gravity=DEFAULT_GRAVITY,
         base_force, base_moment = tau_full[:, n:n + 3], tau_full[:, n + 3:n + 6]
         tau_full = tau_full[:, :n]
     if friction:
-        tau_full = tau_full + friction_torque(model, qd_full, coulomb_velocity)
+        tau_full = _with_friction(model, tau_full, qd_full, coulomb_velocity)
     tau = reduce_mimic(model, tau_full)
     if not wrenches or force is None or moment is None:
         return InverseDynamicsResult(tau, base_force=base_force, base_moment=base_moment)
