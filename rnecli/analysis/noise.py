@@ -132,25 +132,32 @@ class DerivativeNoise:
         # a joint that holds still gives exactly 0.
         step = max(1, (t.shape[0] - 4) // _WINDOWS)
         S = (t.shape[0] - 5) // step + 1  # windows starting at 0, step, 2·step, …
-        # Strided slices (views) rather than fancy indexing: sample i·step + k of each window.
+        # Sample i·step + k of each window, per joint as one contiguous (n, S) row each: the arithmetic
+        # below then runs loops S long, not n long per window (on (S, n) it cost as much as the dynamics).
+        # The same operations on the same values, element by element: the same bits either way.
         tk = [t[k: k + step * (S - 1) + 1: step] for k in range(5)]
-        qk = [q[k: k + step * (S - 1) + 1: step] for k in range(5)]
-        d4 = np.zeros((S, q.shape[1]))
+        # The windows as one (S, 5, n) view of q (window i: rows i·step … i·step + 4), copied once
+        # into 5 × (n, S) (no index arrays: a fancy-indexed gather cost twice as much).
+        rs, cs = q.strides
+        windows = np.lib.stride_tricks.as_strided(q, shape=(S, 5, q.shape[1]), strides=(step * rs, rs, cs),
+                                                  writeable=False)
+        qk = list(np.ascontiguousarray(windows.transpose(1, 2, 0)))
+        d4 = np.zeros((q.shape[1], S))
         for k in range(1, 5):
             w = np.ones(S)
             for m in range(5):
                 if m != k:
                     w = w * (tk[k] - tk[m])
-            d4 += (qk[k] - qk[0]) / w[:, None]
+            d4 += (qk[k] - qk[0]) / w
         h = (tk[4] - tk[0]) / 4.0
-        d4 = np.abs(24.0 * d4 * (h**4)[:, None])
+        d4 = np.abs(24.0 * d4 * h**4)
         with np.errstate(divide="ignore"):
             index = np.floor((np.log10(d4) - _LOG_LOW) / _BIN)
         below = ~(index >= 0)  # 0 → −inf → below
         index = np.clip(np.nan_to_num(index, nan=0.0, neginf=0.0), 0, _BINS - 1).astype(np.int64)
-        n = index.shape[1]
-        self.below += below.sum(axis=0)
-        flat = (index + np.arange(n)[None, :] * _BINS)[~below]
+        n = index.shape[0]
+        self.below += below.sum(axis=1)
+        flat = (index + np.arange(n)[:, None] * _BINS)[~below]
         self.counts += np.bincount(flat, minlength=n * _BINS).reshape(n, _BINS)
 
     def position_noise(self) -> np.ndarray:
