@@ -1,14 +1,21 @@
 """The shared stages of a big run, made faster, give the same bits as their plain definitions:
 the report's integrals (one row-order trapezoid sum per chunk, the outside-the-limits indicator
 among them, a uniform step as one scalar), friction's per-column products in wide rows, and central
-differences with their denominators repeated across the columns."""
+differences with their denominators repeated across the columns. Each runs in numpy and, where a C
+compiler is there, compiled (rnecli/analysis/compiled.py, rnecli/compiled_differences.py,
+rnecli/dynamics/compiled_friction.py): both against the same plain definitions."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from rnecli import trajectory as trajectory_module
+from rnecli.analysis import accumulate
+from rnecli.dynamics import inverse, inverse_dynamics
 
 from rnecli.analysis.accumulate import SUB_BLOCK, ReportAccumulator
 from rnecli.columns import WIDE_ROW_SAMPLES, scale_columns
@@ -21,6 +28,22 @@ from rnecli.streaming import Trapezoid
 from rnecli.trajectory import Trajectory, central_differences
 
 ARM = Path(__file__).resolve().parents[1] / "sample_data" / "arm7.urdf"
+LIBRARIES = (accumulate.LIBRARY, trajectory_module.DIFFERENCES, inverse.FRICTION)
+
+
+@pytest.fixture(params=["numpy", "compiled"])
+def path(request, monkeypatch):
+    """The stages in numpy, or compiled (built in the session's cache, and checked, on first use)."""
+    if request.param == "compiled" and shutil.which("cc") is None:
+        pytest.skip("no C compiler (cc) on this machine")
+    monkeypatch.setenv("RNECLI_KERNEL", request.param)
+    for library in LIBRARIES:
+        library.forget()
+    yield request.param
+    for library in LIBRARIES:
+        assert request.param == "numpy" or library.library is None or library.library.loaded is not None, \
+            library.status()
+        library.forget()
 
 
 def _python_trapezoid(t, f, chunks):
@@ -38,7 +61,7 @@ def _python_trapezoid(t, f, chunks):
 
 
 @pytest.mark.parametrize("uniform", [True, False])
-def test_report_integrals_are_the_row_order_sums(uniform):
+def test_report_integrals_are_the_row_order_sums(uniform, path):
     model = load_robot(ARM)
     n = model.dof
     rng = np.random.default_rng(5)
@@ -112,7 +135,7 @@ def test_friction_is_its_definition():
         assert friction_torque(model, qd, velocity).tobytes() == expected.tobytes()
 
 
-def test_central_differences_interior_is_the_three_point_formula():
+def test_central_differences_interior_is_the_three_point_formula(path):
     t = np.arange(10_000) * 0.001 + 3.0  # steps equal to rounding: no uneven-step correction
     rng = np.random.default_rng(4)
     f = np.cumsum(rng.normal(size=(t.size, 7)), axis=0)
@@ -123,6 +146,24 @@ def test_central_differences_interior_is_the_three_point_formula():
     d10, d21 = f[1:-1] - f[:-2], f[2:] - f[1:-1]
     assert first[1:-1].tobytes() == ((h2 * h2 * d10 + h1 * h1 * d21) / denom).tobytes()
     assert second[1:-1].tobytes() == ((2.0 * (h1 * d21 - h2 * d10)) / denom).tobytes()
+    if path == "compiled":
+        assert trajectory_module.DIFFERENCES.library is not None
+        assert trajectory_module.DIFFERENCES.library.loaded is not None
+
+
+def test_friction_in_the_dynamics_is_its_definition(path):
+    """τ with friction is τ without it plus b·q̇ + c·sign(q̇), bit for bit (±0 and at-rest joints included)."""
+    model = load_robot(ARM)
+    rng = np.random.default_rng(11)
+    T = 9000
+    q, qd, qdd = (rng.normal(size=(T, model.dof)) for _ in range(3))
+    qd[::5] = 0.0
+    qd[1::5] = -0.0
+    rigid = inverse_dynamics(model, q, qd, qdd, friction=False).tau
+    tau = inverse_dynamics(model, q, qd, qdd).tau
+    assert tau.tobytes() == (rigid + (model.damping * qd + model.friction * coulomb_shape(qd))).tobytes()
+    if path == "compiled":
+        assert inverse.FRICTION.library is not None and inverse.FRICTION.library.loaded is not None
 
 
 def test_degrees_hint_peak_is_the_largest_absolute_position():
