@@ -49,6 +49,33 @@ def fit_to_address_space_limit() -> None:
         pass
 
 
+#: glibc's largest mmap threshold on 64-bit systems (DEFAULT_MMAP_THRESHOLD_MAX): allocations below it
+#: come from the heap, whose freed memory is then reused.
+MMAP_THRESHOLD = 32 << 20
+#: Free memory at the top of a glibc heap kept rather than given back to the system.
+TRIM_THRESHOLD = 1 << 30
+
+
+def keep_freed_memory() -> None:
+    """For a run of many chunks: let glibc reuse the memory of the chunk arrays freed before instead of
+    giving it back and mapping fresh pages for the next chunk. Each chunk allocates the same arrays
+    anew (a few MiB each, above glibc's default mmap threshold); on this kind of virtual machine a first
+    touch of fresh memory is slow (the host backs it on demand), and it was 0.3–1.2 s of system time of
+    a 1e6-sample Parquet run. With both thresholds raised, 0.44 s median against 0.75 s, and the run
+    0.89× as long (medians of 9 interleaved runs; peak RSS 318 against 305 MB). Not under an
+    address-space limit (memory kept is address space kept), nor on a C library other than glibc."""
+    if address_space_headroom() is not None:
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, MMAP_THRESHOLD)  # M_MMAP_THRESHOLD (malloc.h); fixing it also stops its drift
+        libc.mallopt(-1, TRIM_THRESHOLD)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
 def address_space_headroom() -> int | None:
     """Bytes this process may still map under its address-space limit (soft ``RLIMIT_AS`` minus
     ``VmSize``), or None without a limit, or where that cannot be read (not Linux)."""

@@ -111,6 +111,9 @@ def result_mapping(chunk: TorqueChunk) -> dict:
 
 
 #: The output columns of a floating base's generalised force (N; N·m about the base origin; base frame).
+#: A first chunk this long (samples) marks a run of many chunks: :func:`run_torques` then lets the
+#: allocator keep freed chunk memory (:func:`rnecli.resources.keep_freed_memory`).
+LONG_RUN_SAMPLES = 16384
 BASE_WRENCH_COLUMNS = tuple(f"base/{kind}/{axis}" for kind in ("force", "moment") for axis in "xyz")
 
 
@@ -170,6 +173,10 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
     first = next(chunks, None)
     if first is None:
         raise InputError(str(trajectory_path), None, "no samples")
+    if first.n_samples >= LONG_RUN_SAMPLES:  # a long run: chunk after chunk of the same arrays
+        from .resources import keep_freed_memory
+
+        keep_freed_memory()
     given_velocity, given_acceleration = first.velocity is not None, first.acceleration is not None
     shadowed = [name for name in options.default_position if name in first.joint_names]
 

@@ -67,6 +67,11 @@ class RnecliGroup(click.Group):
         # of interleaved runs); rnecli's arrays are streamed in cache-sized blocks, where huge pages
         # save little. A value the user set is kept.
         os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+        # Before pyarrow: its buffers from the C library's allocator, not its bundled mimalloc, which
+        # gives freed memory back to the system within milliseconds and then faults in fresh (here
+        # transparent huge) pages for the next chunk: 12 % of all CPU samples of a 1e6-sample Parquet
+        # run were mimalloc's page faults zeroing huge pages (perf). A value the user set is kept.
+        os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
         from ..resources import fit_to_address_space_limit
 
         fit_to_address_space_limit()  # under `ulimit -v`: reserve less of it, before the libraries load
