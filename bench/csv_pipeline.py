@@ -31,6 +31,7 @@ import argparse
 import json
 import os
 import statistics
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -141,7 +142,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--samples", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--scratch", type=Path, default=None)
+    parser.add_argument("--scratch", type=Path, default=None,
+                        help="folder for the input and outputs, kept afterwards (default: a temporary one, removed)")
     parser.add_argument("--keep-outputs", action="store_true",
                         help="leave each job's previous output in place (see the module doc)")
     args = parser.parse_args(argv)
@@ -188,6 +190,8 @@ def main(argv=None) -> None:
           f"rnecli / polars read+write: {ours / medians['polars read + write']:.2f}× (target ≤ 1.5×)")
     print(accumulation_share(source, scratch / "profiled.csv"))
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if args.scratch is None:  # ~2.6 GB of inputs and outputs per run: a folder of our own goes
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 if __name__ == "__main__":

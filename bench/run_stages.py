@@ -67,7 +67,7 @@ def main(argv: list[str]) -> None:
     wrap("rnecli.pipeline", "complete_derivatives", "derivatives")
     wrap("rnecli.pipeline", "concatenate", "derivatives' halo (concatenate)")
     wrap("rnecli.pipeline", "inverse_dynamics", "dynamics (inverse_dynamics)")
-    wrap("rnecli.dynamics.inverse", "friction_torque", "  of which friction")
+    wrap("rnecli.dynamics.inverse", "_with_friction", "  of which friction")
     wrap("rnecli.analysis.accumulate", "on_chunk", "report accumulation", "ReportAccumulator")
     wrap("rnecli.analysis.noise", "on_chunk", "derivative noise", "DerivativeNoise")
     wrap("rnecli.session", "on_chunk", "degrees hint", "DegreesHint")

@@ -107,11 +107,13 @@ class Library:
     ``text``: the C source. ``what``: its name in messages ("compiled kernel"). ``load``: the built
     shared object's path → the loaded form (raises OSError when it cannot be loaded). ``check``: the
     loaded form → whether it gives the numpy code's results bit for bit. ``version``: bumped by the owner
-    when its calling convention changes (older libraries then match no key).
+    when its calling convention changes (older libraries then match no key); any value with a stable
+    ``repr`` (a fixed library's owner adds numpy's version: its self-check compares with numpy, so a
+    verdict, ``.bad`` included, holds for one numpy only).
     """
 
     def __init__(self, text: str, *, what: str, load: Callable[[Path], Any], check: Callable[[Any], bool],
-                 version: int = 1):
+                 version: object = 1):
         import hashlib
         import platform
 
@@ -355,11 +357,12 @@ class FixedLibrary:
     Auto mode: calls of fewer than ``min_rows`` rows stay in numpy (loading and checking a library costs
     a few milliseconds, a small run's whole stage); the library is built in the background once the
     process has done ``compile_rows`` rows in numpy. ``text``, ``what``, ``load``, ``check``, ``version``:
-    as for :class:`Library`, made on first need.
+    as for :class:`Library`, made on first need; numpy's version is added to ``version`` (the checks
+    compare with numpy).
     """
 
     def __init__(self, text: str, *, what: str, load: Callable[[Path], Any], check: Callable[[Any], bool],
-                 version: int, min_rows: int, compile_rows: int):
+                 version: object, min_rows: int, compile_rows: int):
         self.what, self.load, self.check, self.version = what, load, check, version
         self.text, self.min_rows, self.compile_rows = text, min_rows, compile_rows
         self.library: Library | None = None
@@ -379,8 +382,10 @@ class FixedLibrary:
             with self._lock:
                 if self.library is None and not self._unavailable:
                     try:
+                        import numpy
+
                         self.library = Library(self.text, what=self.what, load=self.load, check=self.check,
-                                               version=self.version)
+                                               version=(self.version, numpy.__version__))
                     except (OSError, RuntimeError):  # no home folder for the cache: numpy only
                         self._unavailable = True
                 library = self.library
