@@ -80,10 +80,16 @@ def quiet_rerun_log(quiet: bool) -> None:
         os.environ["RUST_LOG"] = RERUN_LOG_FILTER
     if not colour_allowed():
         os.environ["NO_COLOR"] = "1"
-    if quiet:
+
+
+def before_rerun_import() -> None:
+    """Quiet the Rerun Python SDK's own warnings too (its ``rerun`` logger) when the run is quiet:
+    called where the SDK is imported, so that a run without a recording does not import ``logging``
+    (~7 ms of a small run)."""
+    if _state.quiet:
         import logging
 
-        logging.getLogger("rerun").setLevel(logging.ERROR)  # the Python SDK's own warnings
+        logging.getLogger("rerun").setLevel(logging.ERROR)
 
 
 def attach_progress(line: ProgressLine | None) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import console
 from ..io.atomic import AtomicPath
 from ..model import RobotModel
 from .sdk import time_index
@@ -29,6 +30,7 @@ class IdentificationRecording:
         from ..resources import RERUN_NEED, require_room
 
         require_room(RERUN_NEED, "the Rerun SDK", path)
+        console.before_rerun_import()
         import rerun as rr  # heavy: only when a recording is asked for
 
         self._rr = rr

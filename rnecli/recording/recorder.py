@@ -93,6 +93,9 @@ class RerunRecorder:
         from ..resources import RERUN_NEED, require_room
 
         require_room(RERUN_NEED, "the Rerun SDK", path if path is not None else "the Rerun viewer")
+        from .. import console
+
+        console.before_rerun_import()
         import rerun as rr  # heavy: only when a recording is asked for
 
         self._rr = rr
