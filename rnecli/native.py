@@ -151,7 +151,7 @@ class Library:
             return None
         try:
             loaded = self._load(self.path)
-        except OSError:  # truncated or foreign: rebuilt by whoever needs it next
+        except (OSError, AttributeError):  # truncated, or foreign (no such function): rebuilt by whoever needs it next
             try:
                 self.path.unlink()
             except OSError:

@@ -165,3 +165,28 @@ def test_the_command_line_report_is_the_same(tmp_path):
     assert list((tmp_path / "xdg" / "rnecli" / "kernels").glob("*.so"))
     assert compiled_report == numpy_report
     assert '"violations": [{' in numpy_report
+
+
+def test_a_foreign_library_in_the_cache_is_replaced(cache, tmp_path):
+    """A shared object at the library's path without its function (planted, or another build) is not a
+    crash: it is removed, and the numpy path runs until a library is built there (in a fresh process:
+    this one has the real library loaded under that name)."""
+    import os
+
+    library = accumulate.LIBRARY
+    assert library.for_rows(100_000) is not None  # built, in the test's cache
+    path = library.library.path
+    other = tmp_path / "other.c"
+    other.write_text("int something_else(void) { return 1; }\n")
+    subprocess.run(["cc", "-shared", "-fPIC", "-o", str(tmp_path / "other.so"), str(other)], check=True)
+    (tmp_path / "other.so").replace(path)
+    probe = ("from rnecli.analysis import accumulate; import sys; "
+             "sys.exit(0 if accumulate.LIBRARY.for_rows(100) is None else 3)")
+    env = dict(os.environ, RNECLI_KERNEL="auto", XDG_CACHE_HOME=str(cache.parent.parent))
+    probe_big = probe.replace("for_rows(100)", "for_rows(10**6)")
+    done = subprocess.run([sys.executable, "-c", probe_big], env=env, cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr  # no crash: numpy, and the foreign file is gone
+    assert not path.exists() or "something_else" not in path.read_bytes().decode(errors="replace")
+    env["RNECLI_KERNEL"] = "compiled"  # the next process builds (or finds) the real one and uses it
+    done = subprocess.run([sys.executable, "-c", probe], env=env, cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 3, done.stderr
