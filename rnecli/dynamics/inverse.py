@@ -208,8 +208,10 @@ def coulomb_shape(qd: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
 
 def _with_friction(model: RobotModel, tau: np.ndarray, qd: np.ndarray, coulomb_velocity: float) -> np.ndarray:
     """``tau + friction_torque(model, qd, coulomb_velocity)``, bit for bit: by the compiled friction in
-    place (``tau``, the kernel's fresh output, is not shared) when it is there, for the sign form."""
-    if coulomb_velocity <= 0:
+    place (``tau``, the kernel's fresh output, is not shared) when it is there, for the sign form. Only
+    on a C-contiguous ``tau`` (a fixed base's): the result then has the layout numpy's sum would give
+    it, and a matrix product downstream (whose rounding can depend on the layout) the same bits."""
+    if coulomb_velocity <= 0 and tau.flags.c_contiguous:
         add = FRICTION.for_rows(tau.shape[0])
         if add is not None and add(tau, qd, model.damping, model.friction):
             return tau
