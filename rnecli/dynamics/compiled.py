@@ -59,8 +59,6 @@ MIN_WORK = 2e7
 #: mode: ~0.05–0.1 s of kernel time (100 000 samples of the 7-DOF arm), so a small run never invokes
 #: the compiler.
 COMPILE_WORK = 1e8
-#: Samples per call of the compiled kernel (and per pass of its numpy prelude, the tan rows).
-CALL_SAMPLES = 32768
 #: Samples of the self-check: two whole vectors and a partial one (the tail's clamped lanes).
 CHECK_SAMPLES = 2 * LANES_AVX2 + 3
 
@@ -273,12 +271,10 @@ class Native:
         out_stride = np.ascontiguousarray(stride[n_in:])
         series = dict(zip(_SERIES, inputs))
         buffers: dict = {}  # block length → (tan rows, prelude rows): this call's own, so calls may run in threads
-        # Longer than the numpy kernel's blocks: the C code keeps its intermediates in registers (the
-        # block length was for numpy's temporaries in cache), while the prelude's numpy calls cost
-        # about a microsecond each whatever their length (every sample is computed alone: the same bits).
-        span = max(block, CALL_SAMPLES)
-        for first in range(start, stop, span):
-            last = min(first + span, stop)
+        # Block by block, as the numpy kernel: the tan rows and the prelude's temporaries then stay in the
+        # cache (calls of 32768 samples were 1.3× slower on the 32-DOF tree, and no faster on the arm).
+        for first in range(start, stop, block):
+            last = min(first + block, stop)
             size = last - first
             np.add(base[:n_in], first * 8 * stride[:n_in], out=in_addr[:n_in])
             np.add(base[n_in:], first * 8 * stride[n_in:], out=out_addr)
