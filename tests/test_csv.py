@@ -189,6 +189,30 @@ def test_atomic_output(tmp_path):
             pass
 
 
+def test_an_interrupt_just_after_the_temporary_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """A signal (SIGTERM, Ctrl-C) that lands the moment the temporary file exists, before any with block
+    holds it: the run's transaction still removes it (its name was registered before it was made)."""
+    import os
+
+    from rnecli.errors import Terminated
+    from rnecli.io import atomic
+
+    real_open = os.open
+
+    def open_then_interrupted(path, flags, mode=0o777):
+        fd = real_open(path, flags, mode)
+        if str(path).endswith(".partial"):
+            os.close(fd)
+            raise Terminated(15)
+        return fd
+    monkeypatch.setattr(atomic.os, "open", open_then_interrupted)
+    with pytest.raises(Terminated):
+        with atomic.OutputTransaction():
+            with AtomicOutput(tmp_path / "out.csv") as handle:
+                handle.write(b"never\n")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_atomic_output_writes_large_buffers_in_pieces_intact(tmp_path, monkeypatch):
     """A large write reaches the file whole, in calls of at most ``_WRITE_PIECE`` bytes (large calls
     are slow and erratic on Linux with large page-cache folios, see io.atomic), from any buffer."""

@@ -28,7 +28,6 @@ import errno
 import os
 import re
 import sys
-import tempfile
 from pathlib import Path
 from typing import IO, Any
 
@@ -62,8 +61,13 @@ class OutputTransaction:
         self._entries.append((Path(temporary), Path(target)))
 
     def made(self, temporary: Path) -> None:
-        """A temporary file was just created (it is removed with the transaction unless it is added)."""
+        """A temporary file is about to be created (it is removed with the transaction unless it is added)."""
         self._made.add(Path(temporary))
+
+    def unmade(self, temporary: Path) -> None:
+        """The temporary announced by :meth:`made` was not created (its name was taken, or the folder
+        refused it): nothing of ours to remove."""
+        self._made.discard(Path(temporary))
 
     def commit(self) -> None:
         """Rename every temporary over its target (into the outer transaction when nested)."""
@@ -359,14 +363,28 @@ def _temporary_beside(target: Path) -> tuple[int, Path]:
         # input file is); one that is there but refuses the file is the OS's (OutputError, status 7).
         what = "is not a folder" if directory.exists() else "does not exist"
         raise InputError(str(target), None, f"cannot write: folder '{directory}' {what}")
-    try:
-        fd, name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}-", suffix=".partial", dir=directory)
-    except OSError as error:
-        raise OutputError(target, f"{_reason(error)} in folder '{directory}'") from None
+    # The name is registered with the active transaction *before* the file is made: a signal (SIGTERM
+    # from a CI timeout) landing between the file's creation and its registration left a temporary
+    # behind, now and then, where the interrupted run said none was kept. Registered first, a file
+    # that was never made is simply not there to remove.
     transaction = _active.get()
-    if transaction is not None:
-        transaction.made(Path(name))
-    return fd, Path(name)
+    flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0)
+    for _ in range(100):
+        path = directory / f".{target.name}.{os.getpid()}-{os.urandom(5).hex()}.partial"  # as mkstemp: random
+        if transaction is not None:
+            transaction.made(path)
+        try:
+            fd = os.open(path, flags, 0o600)
+        except FileExistsError:  # another's: not ours to remove
+            if transaction is not None:
+                transaction.unmade(path)
+            continue
+        except OSError as error:
+            if transaction is not None:
+                transaction.unmade(path)
+            raise OutputError(target, f"{_reason(error)} in folder '{directory}'") from None
+        return fd, path
+    raise OutputError(target, f"cannot make a temporary file in folder '{directory}' (100 names taken)")
 
 
 def _reason(error: OSError) -> str:
