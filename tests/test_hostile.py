@@ -91,17 +91,18 @@ def fail_close_for(monkeypatch, suffix: str):
 
 
 def read_only(monkeypatch, folder: Path):
-    """``folder`` behaves as on a read-only file system (EROFS) for rnecli's temporaries."""
-    import tempfile
+    """``folder`` behaves as on a read-only file system (EROFS) for rnecli's temporaries: creating a
+    file there fails as it would."""
+    import os
 
-    real = tempfile.mkstemp
+    real = os.open
 
-    def mkstemp(*args, dir=None, **kwargs):
-        if dir is not None and Path(dir).resolve() == folder.resolve():
+    def create(path, flags, *args, **kwargs):
+        if flags & os.O_CREAT and Path(path).parent.resolve() == folder.resolve():
             raise OSError(errno.EROFS, "Read-only file system")
-        return real(*args, dir=dir, **kwargs)
+        return real(path, flags, *args, **kwargs)
 
-    monkeypatch.setattr(atomic.tempfile, "mkstemp", mkstemp)
+    monkeypatch.setattr(atomic.os, "open", create)
 
 
 # ----- 1. a failed close never renames a truncated file into place -----------------------------------
