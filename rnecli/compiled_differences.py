@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import native
+
 #: Bump when the C text's calling convention changes.
 FORMAT = 1
 
@@ -42,15 +44,6 @@ void rnecli_central(i64 T, i64 n, const double *restrict t, i64 ts, const double
 """
 
 
-def _strides(array: np.ndarray) -> list[int] | None:
-    """``array``'s strides in doubles, or None when C cannot use it in place."""
-    if not (array.dtype == np.float64 and array.dtype.isnative and array.ctypes.data % 8 == 0):
-        return None
-    if any(s % 8 for s in array.strides):
-        return None
-    return [s // 8 for s in array.strides]
-
-
 class Central:
     """The loaded ``rnecli_central``: :meth:`__call__` fills the interior rows of ``first``, ``second``."""
 
@@ -62,7 +55,7 @@ class Central:
         (nothing done) when an array cannot be used in place."""
         if f.ndim != 2 or first.shape != f.shape or second.shape != f.shape or t.shape != f.shape[:1]:
             return False
-        strides = [_strides(a) for a in (t, f, first, second)]
+        strides = [native.doubles_strides(a) for a in (t, f, first, second)]
         if any(s is None for s in strides):
             return False
         (ts,), (fr, fc), (ar, ac), (br, bc) = strides  # type: ignore[misc]
@@ -73,12 +66,5 @@ class Central:
 
 
 def load(path: Path) -> Central:
-    """The library at ``path`` (raises OSError when it cannot be loaded)."""
-    import ctypes
-
-    library = ctypes.CDLL(str(path))
-    function = library.rnecli_central
-    function.restype = None
-    i64, pointer = ctypes.c_longlong, ctypes.c_void_p
-    function.argtypes = [i64, i64, pointer, i64, pointer, i64, i64, pointer, i64, i64, pointer, i64, i64]
-    return Central(function)
+    """The library at ``path`` (raises OSError or AttributeError when it cannot be used)."""
+    return Central(native.c_function(path, "rnecli_central", "iipipiipiipii"))

@@ -101,6 +101,31 @@ def compiler() -> list | None:
     return None if found is None else list(found)
 
 
+def doubles_strides(array) -> list[int] | None:
+    """``array``'s strides in doubles when C may read and write it in place (native float64, aligned,
+    every stride a whole number of doubles), else None."""
+    import numpy as np
+
+    if not (array.dtype == np.float64 and array.dtype.isnative and array.ctypes.data % 8 == 0):
+        return None
+    if any(step % 8 for step in array.strides):
+        return None
+    return [step // 8 for step in array.strides]
+
+
+def c_function(path: Path, name: str, signature: str):
+    """The function ``name`` of the shared library at ``path``, returning nothing, its arguments by
+    ``signature``: one letter each, ``i`` a 64-bit integer, ``p`` a pointer. Raises OSError when the
+    library cannot be loaded, AttributeError when it has no such function (:meth:`Library.probe` then
+    removes it)."""
+    import ctypes
+
+    function = getattr(ctypes.CDLL(str(path)), name)
+    function.restype = None
+    function.argtypes = [{"i": ctypes.c_longlong, "p": ctypes.c_void_p}[letter] for letter in signature]
+    return function
+
+
 class Library:
     """One C library in this process: loaded, being built, set aside, or not looked for yet.
 

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import native
+
 #: Bump when the C text's calling convention changes.
 FORMAT = 1
 
@@ -144,16 +146,6 @@ void rnecli_accumulate(i64 rows, i64 n, i64 sub, const double *restrict t, i64 t
 """
 
 
-def _stride(array: np.ndarray, axis: int) -> int | None:
-    """``array``'s stride along ``axis`` in doubles, or None when C cannot read it in place."""
-    step = array.strides[axis]
-    return step // 8 if step % 8 == 0 else None
-
-
-def _usable(array: np.ndarray) -> bool:
-    return array.dtype == np.float64 and array.dtype.isnative and array.ctypes.data % 8 == 0
-
-
 class Accumulate:
     """The loaded ``rnecli_accumulate``: :meth:`__call__` runs it on one chunk."""
 
@@ -165,29 +157,19 @@ class Accumulate:
         """Update ``state`` (see :data:`STATE`) with the rows of ``t`` (T,), ``tau``, ``q``, ``qd`` (T, n),
         ``sub_block`` rows at a time; ``limits`` (4n,): effort and velocity thresholds, lower and upper
         position limits. False (nothing done) when an array cannot be read in place."""
-        arrays = (t, tau, q, qd)
-        if not all(_usable(a) for a in arrays) or not (_usable(limits) and _usable(state)):
-            return False
         if not (limits.flags.c_contiguous and state.flags.c_contiguous):
             return False
-        strides = [_stride(t, 0)] + [_stride(a, k) for a in arrays[1:] for k in (0, 1)]
-        if any(s is None for s in strides):
+        strides = [native.doubles_strides(a) for a in (t, tau, q, qd, limits, state)]
+        if (any(s is None for s in strides) or t.ndim != 1 or tau.ndim != 2 or q.shape != tau.shape
+                or qd.shape != tau.shape or t.shape[0] != tau.shape[0]):
             return False
         rows, n = tau.shape
-        ts, tr, tc, qr, qc, vr, vc = strides
+        (ts,), (tr, tc), (qr, qc), (vr, vc) = strides[:4]  # type: ignore[misc]
         self.function(rows, n, sub_block, t.ctypes.data, ts, tau.ctypes.data, tr, tc, q.ctypes.data, qr, qc,
                       qd.ctypes.data, vr, vc, limits.ctypes.data, state.ctypes.data)
         return True
 
 
 def load(path: Path) -> Accumulate:
-    """The library at ``path`` (raises OSError when it cannot be loaded)."""
-    import ctypes
-
-    library = ctypes.CDLL(str(path))
-    function = library.rnecli_accumulate
-    function.restype = None
-    i64, pointer = ctypes.c_longlong, ctypes.c_void_p
-    function.argtypes = [i64, i64, i64, pointer, i64, pointer, i64, i64, pointer, i64, i64, pointer, i64, i64,
-                         pointer, pointer]
-    return Accumulate(function)
+    """The library at ``path`` (raises OSError or AttributeError when it cannot be used)."""
+    return Accumulate(native.c_function(path, "rnecli_accumulate", "iiipipiipiipiipp"))

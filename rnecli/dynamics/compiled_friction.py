@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import native
+
 #: Bump when the C text's calling convention changes.
 FORMAT = 1
 
@@ -42,15 +44,6 @@ void rnecli_friction(i64 T, i64 n, double *restrict tau, i64 tr, i64 tc, const d
 """
 
 
-def _strides(array: np.ndarray) -> list[int] | None:
-    """``array``'s strides in doubles, or None when C cannot use it in place."""
-    if not (array.dtype == np.float64 and array.dtype.isnative and array.ctypes.data % 8 == 0):
-        return None
-    if any(s % 8 for s in array.strides):
-        return None
-    return [s // 8 for s in array.strides]
-
-
 class Friction:
     """The loaded ``rnecli_friction``: :meth:`__call__` adds the friction to ``tau`` in place."""
 
@@ -65,7 +58,7 @@ class Friction:
         b, c = (np.ascontiguousarray(x, dtype=float) for x in (damping, friction))
         if b.shape != (tau.shape[1],) or c.shape != b.shape:
             return False
-        strides = [_strides(a) for a in (tau, qd)]
+        strides = [native.doubles_strides(a) for a in (tau, qd)]
         if any(s is None for s in strides):
             return False
         (tr, tc), (vr, vc) = strides  # type: ignore[misc]
@@ -75,12 +68,5 @@ class Friction:
 
 
 def load(path: Path) -> Friction:
-    """The library at ``path`` (raises OSError when it cannot be loaded)."""
-    import ctypes
-
-    library = ctypes.CDLL(str(path))
-    function = library.rnecli_friction
-    function.restype = None
-    i64, pointer = ctypes.c_longlong, ctypes.c_void_p
-    function.argtypes = [i64, i64, pointer, i64, i64, pointer, i64, i64, pointer, pointer]
-    return Friction(function)
+    """The library at ``path`` (raises OSError or AttributeError when it cannot be used)."""
+    return Friction(native.c_function(path, "rnecli_friction", "iipiipiipp"))
