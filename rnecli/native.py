@@ -411,7 +411,7 @@ class FixedLibrary:
 
                         self.library = Library(self.text, what=self.what, load=self.load, check=self.check,
                                                version=(self.version, numpy.__version__))
-                    except (OSError, RuntimeError):  # no home folder for the cache: numpy only
+                    except (OSError, RuntimeError, KeyError):  # no home folder for the cache: numpy only
                         self._unavailable = True
                 library = self.library
         if library is None or library.failed is not None:
