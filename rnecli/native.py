@@ -375,19 +375,25 @@ def cancel_builds() -> None:
         library.cancel()
 
 
+#: A fixed library's defaults (auto mode): calls of fewer rows stay in numpy (loading and checking a
+#: library costs a few milliseconds, a small run's whole stage), and a process builds it after this many
+#: rows done in numpy (~0.1 s of numpy work on a 7-DOF arm: a small run never invokes the compiler).
+MIN_ROWS = 8192
+COMPILE_ROWS = 100_000
+
+
 class FixedLibrary:
     """A library of fixed C text (the same on every machine, unlike a robot's kernel) behind a hot path of
     numpy code: :meth:`for_rows` hands out its loaded form for a call of ``rows`` rows, or None (numpy).
 
-    Auto mode: calls of fewer than ``min_rows`` rows stay in numpy (loading and checking a library costs
-    a few milliseconds, a small run's whole stage); the library is built in the background once the
-    process has done ``compile_rows`` rows in numpy. ``text``, ``what``, ``load``, ``check``, ``version``:
-    as for :class:`Library`, made on first need; numpy's version is added to ``version`` (the checks
-    compare with numpy).
+    Auto mode: calls of fewer than ``min_rows`` rows (:data:`MIN_ROWS`) stay in numpy; the library is
+    built in the background once the process has done ``compile_rows`` (:data:`COMPILE_ROWS`) rows in
+    numpy. ``text``, ``what``, ``load``, ``check``, ``version``: as for :class:`Library`, made on first
+    need; numpy's version is added to ``version`` (the checks compare with numpy).
     """
 
     def __init__(self, text: str, *, what: str, load: Callable[[Path], Any], check: Callable[[Any], bool],
-                 version: object, min_rows: int, compile_rows: int):
+                 version: object, min_rows: int = MIN_ROWS, compile_rows: int = COMPILE_ROWS):
         self.what, self.load, self.check, self.version = what, load, check, version
         self.text, self.min_rows, self.compile_rows = text, min_rows, compile_rows
         self.library: Library | None = None

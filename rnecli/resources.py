@@ -28,10 +28,8 @@ def fit_to_address_space_limit() -> None:
     memory, that the limit counts all the same: pyarrow's default allocator (mimalloc) reserves
     1 GiB at its first allocation, and glibc gives each thread that allocates a malloc arena of
     64 MiB. A README run reserved 1.8 GB (``VmPeak``) for ~100 MB used; 0.76 GB with pyarrow on the
-    system allocator, 0.59 GB with two arenas at most as well. Without a limit nothing changes; a
-    value the user set for ``ARROW_DEFAULT_MEMORY_POOL`` is kept."""
-    import os
-
+    system allocator (which the console command now always chooses), 0.59 GB with two arenas at most
+    as well. Without a limit nothing changes."""
     try:
         import resource
 
@@ -40,13 +38,7 @@ def fit_to_address_space_limit() -> None:
         return
     if soft == resource.RLIM_INFINITY:
         return
-    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).mallopt(-8, 2)  # M_ARENA_MAX (glibc's malloc.h): two arenas at most
-    except (OSError, AttributeError):  # not glibc: its own allocator's rules apply
-        pass
+    _mallopt(-8, 2)  # M_ARENA_MAX (glibc's malloc.h): two arenas at most
 
 
 #: glibc's largest mmap threshold on 64-bit systems (DEFAULT_MMAP_THRESHOLD_MAX): allocations below it
@@ -66,12 +58,16 @@ def keep_freed_memory() -> None:
     address-space limit (memory kept is address space kept), nor on a C library other than glibc."""
     if address_space_headroom() is not None:
         return
+    _mallopt(-3, MMAP_THRESHOLD)  # M_MMAP_THRESHOLD (malloc.h); fixing it also stops its drift
+    _mallopt(-1, TRIM_THRESHOLD)  # M_TRIM_THRESHOLD
+
+
+def _mallopt(option: int, value: int) -> None:
+    """glibc's ``mallopt(option, value)``; nothing on another C library (its own allocator's rules apply)."""
     try:
         import ctypes
 
-        libc = ctypes.CDLL(None)
-        libc.mallopt(-3, MMAP_THRESHOLD)  # M_MMAP_THRESHOLD (malloc.h); fixing it also stops its drift
-        libc.mallopt(-1, TRIM_THRESHOLD)  # M_TRIM_THRESHOLD
+        ctypes.CDLL(None).mallopt(option, value)
     except (OSError, AttributeError):
         pass
 

@@ -110,10 +110,10 @@ def result_mapping(chunk: TorqueChunk) -> dict:
     return out
 
 
-#: The output columns of a floating base's generalised force (N; N·m about the base origin; base frame).
 #: A first chunk this long (samples) marks a run of many chunks: :func:`run_torques` then lets the
 #: allocator keep freed chunk memory (:func:`rnecli.resources.keep_freed_memory`).
 LONG_RUN_SAMPLES = 16384
+#: The output columns of a floating base's generalised force (N; N·m about the base origin; base frame).
 BASE_WRENCH_COLUMNS = tuple(f"base/{kind}/{axis}" for kind in ("force", "moment") for axis in "xyz")
 
 

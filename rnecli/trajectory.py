@@ -262,11 +262,11 @@ def _check_differences(central: compiled_differences.Central) -> bool:
     return bool(np.array_equal(expected[:, 1:-1].view(np.int64), got[:, 1:-1].view(np.int64)))
 
 
-#: The compiled interior (:mod:`rnecli.compiled_differences`), for chunks of 8192 samples or more (auto
-#: mode, :mod:`rnecli.native`); built once a process has differentiated 100 000 samples in numpy.
+#: The compiled interior (:mod:`rnecli.compiled_differences`), for long chunks (auto mode: see
+#: :class:`rnecli.native.FixedLibrary`).
 DIFFERENCES = native.FixedLibrary(compiled_differences.TEXT, what="compiled central differences",
                                   version=compiled_differences.FORMAT, load=compiled_differences.load,
-                                  check=_check_differences, min_rows=8192, compile_rows=100_000)
+                                  check=_check_differences)
 
 
 #: Rows per pass of :func:`central_differences` (its scratch arrays stay in the CPU cache).

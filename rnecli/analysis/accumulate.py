@@ -40,12 +40,8 @@ from .report import JointReport, Report, ResidualReport, Violation, finite_or_no
 
 GAP_FACTOR = 1.5  # an interval longer than 1.5 × the median dt is a gap (a dropped sample gives 2×)
 SUB_BLOCK = 4096  # rows per pass of the per-sample statistics (the dynamics kernel's sub-chunk, too)
-#: In auto mode (``RNECLI_KERNEL``, :mod:`rnecli.native`) a chunk of fewer rows stays in numpy: loading and
-#: checking the compiled accumulation costs a few milliseconds, a small run's whole accumulation.
-MIN_ROWS = 8192
-#: Rows accumulated in numpy before the compiled accumulation is built in the background (auto mode):
-#: ~0.07 s of numpy work on a 7-DOF arm, so a small run never invokes the compiler.
-COMPILE_ROWS = 100_000
+#: In auto mode (``RNECLI_KERNEL``) a chunk of fewer rows stays in numpy (:data:`rnecli.native.MIN_ROWS`).
+MIN_ROWS = native.MIN_ROWS
 
 # |τ|, |q̇|, P and q of a sub-block live in one (4, rows, dof) work array, each a contiguous (rows,
 # dof) block, so that their maxima are one reduction (long contiguous inner loops) and the minima of
@@ -399,8 +395,7 @@ class ReportAccumulator:
 
 #: The compiled accumulation (:mod:`.compiled`), used for chunks of :data:`MIN_ROWS` rows or more.
 LIBRARY = native.FixedLibrary(compiled.TEXT, what="compiled report accumulation", version=compiled.FORMAT,
-                              load=compiled.load, check=lambda accumulate: self_check(accumulate),
-                              min_rows=MIN_ROWS, compile_rows=COMPILE_ROWS)
+                              load=compiled.load, check=lambda accumulate: self_check(accumulate))
 
 
 def _check_inputs(n: int = 3, chunks: tuple[int, ...] = (500, 300, 419)):

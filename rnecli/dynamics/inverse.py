@@ -237,11 +237,10 @@ def _check_friction(add: compiled_friction.Friction) -> bool:
                                                                   got[~nan].view(np.int64)))
 
 
-#: The compiled friction (:mod:`.compiled_friction`), for calls of 8192 samples or more (auto mode,
-#: :mod:`rnecli.native`); built once a process has added friction to 100 000 samples in numpy.
+#: The compiled friction (:mod:`.compiled_friction`), for long calls (auto mode: see
+#: :class:`rnecli.native.FixedLibrary`).
 FRICTION = native.FixedLibrary(compiled_friction.TEXT, what="compiled friction", version=compiled_friction.FORMAT,
-                               load=compiled_friction.load, check=_check_friction, min_rows=8192,
-                               compile_rows=100_000)
+                               load=compiled_friction.load, check=_check_friction)
 
 
 def joint_friction(model: RobotModel, qd: np.ndarray, coulomb_velocity: float = 0.0) -> np.ndarray:
