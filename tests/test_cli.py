@@ -515,14 +515,12 @@ def test_every_option_is_declared_once():
 def test_option_defaults_are_the_option_groups_defaults():
     """What a command parses when nothing is given is the default of the group field it fills
     (both from rnecli.defaults), so ``--help`` and a typed object built in code cannot disagree."""
-    import dataclasses
-
     from rnecli import defaults
     from rnecli.cli import options
 
     groups = [options.TorqueModel, options.McapInput, options.McapOutput, options.RetimeLimits, options.Rerun,
               options.Analysis, options.Performance]
-    field_defaults = {f.name: f.default for g in groups for f in dataclasses.fields(g) if f.name != "changed"}
+    field_defaults = {name: getattr(g, name) for g in groups for name in g.FIELDS if name != "changed"}
     checked = 0
     for name, command in main.commands.items():
         ctx = command.make_context(name, [], resilient_parsing=True)
@@ -533,6 +531,33 @@ def test_option_defaults_are_the_option_groups_defaults():
     assert checked > 60
     assert options.McapOutput().output_topic == defaults.OUTPUT_TOPIC
     assert options.TorqueModel().gravity == defaults.GRAVITY
+
+
+def test_option_groups_behave_as_frozen_records():
+    """An option group (a plain class, not a dataclass: see OptionGroup) is made from keywords with
+    its defaults for the rest, refuses unknown keywords and assignment, compares and hashes by value,
+    and ``replace`` makes a changed copy; a group declared without a default is refused at once."""
+    from rnecli.cli import options
+
+    group = options.McapInput(topics=("/a",), salvage=True)
+    assert group.FIELDS == ("topics", "time_source", "salvage", "reorder_window", "absolute_time", "changed")
+    assert group.time_source == options.McapInput.time_source and group.changed == ()
+    assert group == options.McapInput(topics=("/a",), salvage=True) != options.McapInput()
+    assert hash(group) == hash(options.McapInput(topics=("/a",), salvage=True))
+    assert group != options.McapOutput() and group.replace(salvage=False) == options.McapInput(topics=("/a",))
+    assert group.salvage is True  # replace made a copy
+    assert repr(options.Window()) == "Window(start=None, end=None, every=1, changed=())"
+    with pytest.raises(AttributeError):
+        group.salvage = False  # type: ignore[misc]
+    with pytest.raises(AttributeError):
+        del group.salvage
+    with pytest.raises(TypeError, match="unexpected keyword argument 'salvge'"):
+        options.McapInput(salvge=True)
+    with pytest.raises(TypeError, match="needs a default"):
+        type("Broken", (options.OptionGroup,), {"__annotations__": {"x": "int", "changed": "tuple"}, "changed": ()})
+    every = [g for g in vars(options).values()
+             if isinstance(g, type) and issubclass(g, options.OptionGroup) and g is not options.OptionGroup]
+    assert len(every) == 15 and all(g.FIELDS[-1] == "changed" for g in every)
 
 
 def test_option_groups_are_typed_objects_with_the_changed_options():

@@ -1,7 +1,7 @@
 """Every command-line option of rnecli, declared once, in groups.
 
 Each group is one decorator (``torque_model_options``, ``mcap_options``, ``retime_limit_options``,
-``rerun_options``, ``analysis_options``, ``performance_options``) and one typed, frozen dataclass
+``rerun_options``, ``analysis_options``, ``performance_options``) and one typed, read-only :class:`OptionGroup`
 (:class:`TorqueModel`, :class:`McapInput`, :class:`McapOutput`, :class:`RetimeLimits`,
 :class:`Rerun`, :class:`Analysis`, :class:`Performance`) that a command builds from what click
 parsed with ``from_params(ctx)``; a field's name is its click parameter's name, and its default is
@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, TypeVar
+from typing import TYPE_CHECKING, Callable, ClassVar, TypeVar
 
 import click
 from click.core import ParameterSource
@@ -104,25 +103,76 @@ def flag(name: str) -> str:
 
 
 class OptionGroup:
-    """A group's values as a command parsed them (subclasses are frozen dataclasses whose fields are
-    click parameter names, with a last field ``changed``)."""
+    """A group's values as a command parsed them. A subclass declares its fields as annotated class
+    attributes with their defaults (a field's name is its click parameter's name), the last one
+    ``changed``; an instance is made with keywords (a field not given keeps its default), its fields
+    are read-only, and it compares and hashes by value, like a frozen dataclass.
+
+    Why not ``@dataclass(frozen=True)``: a dataclass writes and compiles the source of its
+    ``__init__``, ``__repr__``, ``__eq__``, ``__setattr__`` … when its class is created, ~0.9 ms per
+    group here, ~13 ms of every run's start-up for the 15 groups (issue 17's small-run budget). The
+    groups need none of it: they are built once per command, from keywords, and all their defaults
+    are immutable values."""
+
+    #: The fields' names, in declaration order (set for each subclass).
+    FIELDS: ClassVar[tuple[str, ...]] = ()
 
     changed: tuple[str, ...]
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        names = tuple(name for name, kind in cls.__dict__.get("__annotations__", {}).items()
+                      if not str(kind).startswith("ClassVar"))
+        missing = [name for name in names if name not in cls.__dict__]
+        if missing or not names or names[-1] != "changed":
+            raise TypeError(f"{cls.__name__}: every field needs a default and the last one is 'changed' "
+                            f"(no default: {missing})")
+        cls.FIELDS = names
+
+    def __init__(self, **values) -> None:
+        unknown = [name for name in values if name not in self.FIELDS]
+        if unknown:
+            raise TypeError(f"{type(self).__name__}() got an unexpected keyword argument '{unknown[0]}'")
+        cls = type(self)
+        for name in self.FIELDS:
+            object.__setattr__(self, name, values[name] if name in values else getattr(cls, name))
+
+    def _values(self) -> tuple:
+        return tuple(getattr(self, name) for name in self.FIELDS)
+
+    def replace(self: G, **changes) -> G:
+        """A copy with ``changes`` (as :func:`dataclasses.replace`)."""
+        return type(self)(**{**{name: getattr(self, name) for name in self.FIELDS}, **changes})
+
+    def __setattr__(self, name: str, value) -> None:
+        raise AttributeError(f"cannot assign to field '{name}' of {type(self).__name__} (its values are fixed)")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"cannot delete field '{name}' of {type(self).__name__}")
+
+    def __eq__(self, other) -> bool:
+        return type(other) is type(self) and other._values() == self._values()
+
+    def __hash__(self) -> int:
+        return hash((type(self).__name__, self._values()))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({', '.join(f'{name}={getattr(self, name)!r}' for name in self.FIELDS)})"
 
     @classmethod
     def from_params(cls: type[G], ctx: click.Context) -> G:
         """The group from ``ctx.params``; a field the command has no option for keeps its default.
         ``changed``: the fields given on the command line with a value other than the default."""
         values, changed = {}, []
-        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-            if f.name == "changed" or f.name not in ctx.params:
+        for name in cls.FIELDS:
+            if name == "changed" or name not in ctx.params:
                 continue
-            value = ctx.params[f.name]
-            values[f.name] = value
+            value = ctx.params[name]
+            values[name] = value
             # Given (click knows the source) and not its default: an option given with its default
             # value changes nothing, and the commands have always accepted it where it does not apply.
-            if ctx.get_parameter_source(f.name) not in _NOT_GIVEN and value != f.default:
-                changed.append(f.name)
+            if ctx.get_parameter_source(name) not in _NOT_GIVEN and value != getattr(cls, name):
+                changed.append(name)
         values["changed"] = tuple(changed)
         return cls(**values)
 
@@ -171,7 +221,6 @@ def params_option(help: str = "Parameter overrides and payloads (TOML).") -> Dec
 # ----- the torque model ----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class TorqueModel(OptionGroup):
     """How torques are computed (``torques``, ``batch``; ``retime`` has those that apply to a path).
     ``wrench_values``: (LINK, FX, FY, FZ, MX, MY, MZ) per --wrench; ``default_positions``: the
@@ -356,7 +405,6 @@ def format_option(name: str, choices, default, help: str) -> Decorator:
 # ----- MCAP input and output -----------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class McapInput(OptionGroup):
     """How an MCAP trajectory is read (and ``absolute_time``: a CSV result of one keeps its stamps)."""
 
@@ -376,7 +424,6 @@ class McapInput(OptionGroup):
                 if not changed_only or name in self.changed}
 
 
-@dataclass(frozen=True)
 class McapOutput(OptionGroup):
     """How an MCAP result is written: the JointState topic, a copy of the input's channels, the encoding."""
 
@@ -440,7 +487,6 @@ def mcap_options(*, batch: bool = False, input_only: bool = False) -> Decorator:
 # ----- retime limits -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class RetimeLimits(OptionGroup):
     """The time-parameterisation options of ``retime`` and ``torques --retime``."""
 
@@ -503,7 +549,6 @@ class ViewerError(click.ClickException):
     exit_code = EXIT_USAGE
 
 
-@dataclass(frozen=True)
 class Rerun(OptionGroup):
     """A Rerun recording of the run: to a file (``rerun_path``), to a new viewer (``rerun_spawn``) or both."""
 
@@ -562,7 +607,6 @@ def rerun_options(*, identify: bool = False) -> Decorator:
 # ----- analysis ------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Analysis(OptionGroup):
     """The run's analysis: the report (file, table layout, limit gating), the limit margins, the
     torque components and the friction fit."""
@@ -640,7 +684,6 @@ def analysis_options(*, batch: bool = False, retime: bool = False) -> Decorator:
 # ----- performance ---------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Performance(OptionGroup):
     """How the run uses the machine: the progress bar, worker processes, samples per chunk. None of
     them changes a result."""
@@ -658,7 +701,7 @@ class Performance(OptionGroup):
         group = super().from_params(ctx)
         if group.threads_alias is not None and "threads" not in group.changed:
             changed = tuple(c for c in group.changed if c != "threads_alias") + ("threads",)
-            return dataclasses.replace(group, threads=group.threads_alias, changed=changed)
+            return group.replace(threads=group.threads_alias, changed=changed)
         return group
 
     def show_progress(self, quiet: bool) -> bool:
@@ -685,7 +728,6 @@ def performance_options() -> Decorator:
 # ----- MCAP results for viewers: the robot (/tf, /tf_static, /robot_description) and log times ----
 
 
-@dataclass(frozen=True)
 class McapViewer(OptionGroup):
     """What an MCAP result carries for a viewer beyond the JointStates: the robot's link poses
     (``tf``: None = for URDF robots, at most ``tf_max_rate`` per s) and the log time of the
@@ -776,7 +818,6 @@ def mcap_viewer_options(*, batch: bool = False) -> Decorator:
 # ----- where the robot comes from, and how a log's names and times read ---------------------------
 
 
-@dataclass(frozen=True)
 class RobotSource(OptionGroup):
     """Where the robot description comes from: a file (``.urdf``, ``.toml``, ``.xacro`` expanded
     with ``xacro_args``), or the trajectory bag's ``/robot_description`` when ROBOT is omitted;
@@ -841,7 +882,6 @@ def robot_source_options() -> Decorator:
     )
 
 
-@dataclass(frozen=True)
 class LogReading(OptionGroup):
     """How a trajectory's names and times are read: ``joint_maps`` (``--map``: FILE_NAME=MODEL_NAME or
     a TOML file) for any format, ``time_unit`` for a CSV's time column."""
@@ -890,7 +930,6 @@ def log_reading_options() -> Decorator:
 # ----- pictures ------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Plot(OptionGroup):
     """``--plot FILE``: a picture of the run (:mod:`rnecli.recording.plot`), PNG, SVG or one HTML page."""
 
@@ -932,7 +971,6 @@ def plot_option() -> Decorator:
 # ----- a part of the trajectory --------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Window(OptionGroup):
     """--start, --end, --every: which samples of the trajectory are used (:class:`rnecli.window.SampleWindow`)."""
 
@@ -986,7 +1024,6 @@ def model_cache(ctx: click.Context) -> bool | None:
 # ----- floating base and loads ---------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class FloatingBase(OptionGroup):
     """A floating base (the robot's root link free, its motion from the trajectory) and what to
     write of it."""
@@ -1104,7 +1141,6 @@ def floating_base_options() -> Decorator:
 # ----- identify ------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Identify(OptionGroup):
     """What ``identify`` identifies and reports (see :class:`rnecli.identify.IdentifyOptions`)."""
 
@@ -1148,7 +1184,6 @@ def identify_options() -> Decorator:
 # ----- excite --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Excite(OptionGroup):
     """The excitation trajectory's series, sampling, pose and limits (:class:`rnecli.excite.ExciteOptions`)."""
 
