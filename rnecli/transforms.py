@@ -29,13 +29,16 @@ URDF's own ``floating`` joint (a viewer then finds that link too), else :data:`W
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .defaults import TF_MAX_RATE
 from .dynamics import expand_mimic, joint_transforms
-from .io.tf import TfTree
 from .model import RobotModel
+
+if TYPE_CHECKING:
+    from .io.tf import TfTree
 
 #: The parent frame of a floating base's /tf transform when neither --world-frame nor the URDF names one.
 WORLD_FRAME = "world"
@@ -179,6 +182,8 @@ class LinkTree:
 
     def tf_tree(self) -> TfTree:
         """What the MCAP writer needs: the frame pairs, the static values, the URDF text."""
+        from .io.tf import TfTree  # (the MCAP writer's encoding: imported only by a run that writes /tf)
+
         static = tuple((p, c, v) for (p, c), v in zip(self.fixed, self.static_values()))
         base = (self.base_edge,) if self.base_edge is not None else ()
         return TfTree(dynamic=base + tuple(self.moving), static=static, robot_description=self.description,

@@ -229,7 +229,8 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
         if recorder is not None:
             console.note(f"rnecli: {recorder.description()}")
     report = session.report()
-    console.note(report.format(analysis.report_format, width=table_width()))
+    if not console.is_quiet():  # (the table's text is made only to be shown)
+        console.note(report.format(analysis.report_format, width=table_width()))
     if report.friction_fit:
         from ..analysis import fit_warnings
 

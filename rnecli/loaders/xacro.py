@@ -14,13 +14,15 @@ loader, the run's provenance and its SHA-256) works unchanged. Units and frames 
 
 from __future__ import annotations
 
-import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    import tempfile
 
 XACRO_SUFFIX = ".xacro"
 _XACRO_LOCK = threading.Lock()  # xacro keeps its state in module globals: one expansion at a time
@@ -105,6 +107,8 @@ class RobotFile:
 
 def materialise(text: str, name: str, label: str) -> RobotFile:
     """``text`` (URDF) written to ``<temporary folder>/<name>``; removed by :meth:`RobotFile.close`."""
+    import tempfile  # (here: a run on a robot file needs none, and tempfile imports shutil, random …)
+
     folder = tempfile.TemporaryDirectory(prefix="rnecli-robot-")
     path = Path(folder.name) / name
     path.write_text(text, encoding="utf-8")
