@@ -95,13 +95,16 @@ class _Source:
 def _float_column(batch, name: str, source: str, first_row: int) -> np.ndarray:
     """Column ``name`` as float64; a null is an error naming its row (1 = the first data row)."""
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     values = batch.column(name)
     if values.null_count:
         bad = int(np.flatnonzero(np.asarray(values.is_null()))[0])
         raise InputError(source, f"row {first_row + bad}, column '{name}'", "expected a finite number, got a null")
     if values.type != pa.float64():  # integers, float32/16: converted by pyarrow (as numpy would)
+        # (Imported only here: pyarrow.compute makes ~300 wrappers at import, ~65 ms a run, in the
+        # reader's thread and under the GIL, for the float64 columns that need no conversion.)
+        import pyarrow.compute as pc
+
         values = pc.cast(values, pa.float64())
     # A view of the column's buffer, not to_numpy: that imports pandas when it is installed (0.5 s).
     return float64_view(values)
