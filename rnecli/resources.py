@@ -10,9 +10,15 @@ rnecli looks first: it refuses a run that cannot even load its libraries, and do
 The figures are address space (``VmSize``), not memory used, measured on Linux x86-64 with
 Python 3.11, numpy 2.4, pyarrow 26 and polars 2.2: numpy maps ~85 MiB, pyarrow ~165 MiB, OpenBLAS's buffer
 32 MiB, polars ~375 MiB.
+
+Also here, the process's other memory settings: glibc's reuse of freed chunk memory
+(:func:`keep_freed_memory`) and the garbage collector's pause during start-up
+(:func:`pause_garbage_collection`).
 """
 
 from __future__ import annotations
+
+import os
 
 #: Address space a computing run needs after start-up: numpy, pyarrow, OpenBLAS's buffer, a margin.
 START_NEED = 330 << 20
@@ -70,6 +76,44 @@ def _mallopt(option: int, value: int) -> None:
         ctypes.CDLL(None).mallopt(option, value)
     except (OSError, AttributeError):
         pass
+
+
+_COLLECTOR_PAUSED = False
+
+
+def pause_garbage_collection() -> None:
+    """Start-up without Python's cyclic garbage collector (the console command calls this first;
+    :func:`resume_garbage_collection` ends it). Why: importing numpy, pyarrow, click and rnecli
+    makes ~10⁵ long-lived objects (functions, classes, module dictionaries), none of them garbage,
+    which the collector's passes scanned again and again: 11–16 ms of the README run (gc.callbacks),
+    3 % of it (farm-bench, 41 interleaved pairs). Reference counting frees everything else as usual.
+    A collector that is off already (the user's choice) stays as it is."""
+    import gc
+
+    global _COLLECTOR_PAUSED
+    if gc.isenabled():
+        gc.disable()
+        _COLLECTOR_PAUSED = True
+
+
+def resume_garbage_collection() -> None:
+    """End :func:`pause_garbage_collection`'s pause (nothing if there was none: a library caller's
+    collector is never touched): the objects made so far are frozen out of later passes (they
+    live as long as the process) and collection resumes, so a long run frees its cyclic garbage
+    as before. Called once the start-up is over: when a command other than ``torques`` is chosen,
+    and after ``torques``' first chunk (its imports are then done)."""
+    import gc
+
+    global _COLLECTOR_PAUSED
+    if _COLLECTOR_PAUSED:
+        _COLLECTOR_PAUSED = False
+        gc.freeze()
+        gc.enable()
+
+
+if hasattr(os, "register_at_fork"):
+    # A worker forked during the pause (the dynamics' -j workers, batch's) collects from its start.
+    os.register_at_fork(after_in_child=resume_garbage_collection)
 
 
 def address_space_headroom() -> int | None:

@@ -26,6 +26,7 @@ from .loaders import load_robot
 from .model import RobotModel
 from .pipeline import TorqueChunk, TorqueOptions, compute_torques, to_model_units, torque_chunks
 from .provenance import BackgroundSha256, RunInfo, retime_record, run_info, write_metadata_sidecar
+from .resources import resume_garbage_collection
 from .rotations import UNIT_WARNING
 from .streaming import Peak
 from .transforms import WORLD_FRAME, TfSampler, output_tree
@@ -246,6 +247,8 @@ def run_torques(robot_path, trajectory_path, output_path, options: TorqueOptions
                 mapping["tf"] = sampler.sample(chunk.trajectory.time, chunk.trajectory.position,
                                                chunk.trajectory.base_position, chunk.trajectory.base_orientation)
             writer.write(mapping)
+            if samples == 0:  # the first chunk: the run's imports are done (nothing if the collector was not paused)
+                resume_garbage_collection()
             peak.update(np.abs(chunk.result.tau), chunk.trajectory.time)
             samples += chunk.trajectory.n_samples
             t0 = chunk.trajectory.time[0] if t0 is None else t0

@@ -106,3 +106,55 @@ def test_distinct_is_numpys_unique(seed):
         assert np.array_equal(ours, unique) and ours.dtype == unique.dtype
         assert np.array_equal(ours_inverse, inverse.reshape(-1))
         assert np.array_equal(distinct(values), unique)
+
+
+GC_PROBE = """
+import atexit, gc, json, sys
+from rnecli.cli import main
+seen = {}
+import rnecli.resources as resources
+resume = resources.resume_garbage_collection
+def watched():
+    seen.setdefault("paused_until_resumed", not gc.isenabled())
+    resume()
+resources.resume_garbage_collection = watched
+import rnecli.run
+rnecli.run.resume_garbage_collection = watched
+atexit.register(lambda: print(json.dumps({**seen, "enabled_at_exit": gc.isenabled(),
+                                           "frozen": gc.get_freeze_count()})))
+main()
+"""
+
+
+@pytest.mark.parametrize("command", ["torques", "info"])
+def test_the_collector_pauses_for_start_up_only(tmp_path, command):
+    """The console command runs its start-up with the cyclic collector off, and turns it back on
+    (the start-up's objects frozen) after torques' first chunk, or when another command is chosen."""
+    args = ([command, SAMPLE_DATA / "arm7.urdf", SAMPLE_DATA / "arm7_trajectory.csv", "-o", tmp_path / "out.csv",
+             "-q"] if command == "torques" else [command, SAMPLE_DATA / "arm7.urdf"])
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    result = subprocess.run([sys.executable, "-c", GC_PROBE, *map(str, args)], env=env, capture_output=True,
+                            text=True, check=True)
+    seen = json.loads(result.stdout.strip().splitlines()[-1])
+    assert seen == {"paused_until_resumed": True, "enabled_at_exit": True, "frozen": seen["frozen"]}
+    assert seen["frozen"] > 10_000  # the imports' objects, out of later collections
+
+
+def test_the_collector_is_left_as_the_caller_set_it():
+    """Without the console command's pause, resume changes nothing (a library caller's collector is
+    its own); a collector the user turned off stays off through a pause and a resume."""
+    import gc
+
+    from rnecli import resources
+
+    assert gc.isenabled()
+    frozen = gc.get_freeze_count()
+    resources.resume_garbage_collection()
+    assert gc.isenabled() and gc.get_freeze_count() == frozen
+    gc.disable()
+    try:
+        resources.pause_garbage_collection()
+        resources.resume_garbage_collection()
+        assert not gc.isenabled() and gc.get_freeze_count() == frozen
+    finally:
+        gc.enable()

@@ -54,6 +54,10 @@ class RnecliGroup(click.Group):
         handle_signals()  # the process's own: not in a test runner's process (CliRunner calls main())
         import os
 
+        from ..resources import pause_garbage_collection
+
+        pause_garbage_collection()  # until the start-up's imports are done (see rnecli.resources)
+
         # Before numpy is imported: one OpenBLAS thread. rnecli's hot paths are element-wise numpy (no
         # BLAS) or its own worker processes (-j), and each OpenBLAS thread reserves its buffers at
         # import, which under an address-space limit (`ulimit -v`) made OpenBLAS itself print and exit 1
@@ -80,6 +84,14 @@ class RnecliGroup(click.Group):
         except SystemExit as exit:
             status = exit.code
         exit_process(status)
+
+    def resolve_command(self, ctx, args):
+        name, command, rest = super().resolve_command(ctx, args)
+        if name != "torques":  # (torques resumes after its first chunk, when its imports are done)
+            from ..resources import resume_garbage_collection
+
+            resume_garbage_collection()
+        return name, command, rest
 
     def invoke(self, ctx):
         from ..resources import START_NEED, address_space_headroom
