@@ -70,6 +70,21 @@ def test_sparse_and_dense_suspect_cells_give_the_reference_text(share):
     assert b"".join(text(arrays)) == reference_bytes(arrays)
 
 
+def test_suspect_cells_are_the_exponent_bands_for_every_top_16_bits():
+    """The suspect test on a double's top 16 bits (compared with the bands) is the exponent table's
+    answer for each of the 65 536 patterns, either sign, with every low bit pattern, also strided."""
+    from rnecli.io import csv_text
+
+    top = np.arange(1 << 16, dtype=np.uint64) << np.uint64(48)
+    low = np.uint64(0x0000_FFFF_FFFF_FFFF)
+    for values in (top, top | low, top | np.uint64(1)):
+        doubles = values.view(np.float64)
+        expected = csv_text._SUSPECT_EXPONENTS[(values >> np.uint64(52)) & np.uint64(0x7FF)]
+        assert np.array_equal(suspect_cells(doubles), expected)
+        assert np.array_equal(suspect_cells(doubles[::3]), expected[::3])  # a strided column
+    assert int(suspect_cells(top.view(np.float64)).sum()) == 2 * 16 * (6 + 22 + 1)
+
+
 def test_suspect_cells_cover_every_difference():
     """Outside the suspect cells polars' own text of a double is the reference text (the claim the
     formatter rests on), on doubles polars formats differently nearby."""

@@ -42,9 +42,11 @@ _SUSPECT_EXPONENTS = np.zeros(2048, dtype=bool)
 _SUSPECT_EXPONENTS[1023 - 21:1023 - 15] = True
 _SUSPECT_EXPONENTS[1023 + 33:1023 + 55] = True
 _SUSPECT_EXPONENTS[2047] = True
-#: The same, indexed by a double's top 16 bits (sign, 11 exponent bits, 4 mantissa bits): one strided
-#: lookup per cell, no arithmetic (little-endian hosts; others go through the uint64 exponent).
-_SUSPECT_TOP16 = np.tile(np.repeat(_SUSPECT_EXPONENTS, 16), 2)
+#: The same bands on a double's top 16 bits without the sign (11 exponent bits, 4 mantissa bits), as
+#: (start, length) for one wrapping uint16 comparison each, and the all-ones exponent's start.
+_LOW_BAND = (np.uint16((1023 - 21) << 4), np.uint16(6 << 4))
+_HIGH_BAND = (np.uint16((1023 + 33) << 4), np.uint16(22 << 4))
+_NOT_FINITE = np.uint16(2047 << 4)
 
 _lock = threading.Lock()
 _formatter: Callable | None | bool = False  # False: not looked for yet; None: polars absent or disagrees
@@ -53,9 +55,16 @@ _formatter: Callable | None | bool = False  # False: not looked for yet; None: p
 def suspect_cells(values: np.ndarray) -> np.ndarray:
     """Where polars' text of a float64 column may differ from the reference text (a superset)."""
     values = np.ascontiguousarray(values, dtype=np.float64)
-    if sys.byteorder == "little":
-        return _SUSPECT_TOP16[values.view(np.uint16)[3::4]]
-    return _SUSPECT_EXPONENTS[(values.view(np.uint64) >> np.uint64(52)) & np.uint64(0x7FF)]
+    if sys.byteorder != "little":
+        return _SUSPECT_EXPONENTS[(values.view(np.uint64) >> np.uint64(52)) & np.uint64(0x7FF)]
+    # The top 16 bits of each double (a strided view) compared with the bands directly: a lookup in
+    # a 65 536-entry table, as before, cast every index to int64 and gathered (1.6× as long here).
+    # Unsigned differences wrap, so `top - start < length` tests start ≤ top < start + length.
+    top = values.view(np.uint16)[3::4] & np.uint16(0x7FFF)
+    suspect = (top - _LOW_BAND[0]) < _LOW_BAND[1]
+    suspect |= (top - _HIGH_BAND[0]) < _HIGH_BAND[1]
+    suspect |= top >= _NOT_FINITE
+    return suspect
 
 
 #: Above this share of a chunk's cells suspect, the chunk's columns with suspect cells are cast to
