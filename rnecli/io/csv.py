@@ -297,9 +297,13 @@ def read_csv_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time: bool
             first_row += rows
             yield series
 
-    # A file of several blocks is parsed a block ahead, on a thread of its own (see prefetched).
-    series_blocks = prefetched(blocks_series()) if _file_size(path) > 2 * block_size else blocks_series()
-    for series in rechunked(series_blocks, chunk_rows):
+    # A file of several blocks is parsed a chunk ahead, on a thread of its own (see prefetched), and
+    # cut into chunks there too: the concatenation of a block's rest with the next block is a copy
+    # of every column, which on the consuming thread waited on the dynamics (py-spy of a 1e6-sample run).
+    series_chunks = rechunked(blocks_series(), chunk_rows)
+    if _file_size(path) > 2 * block_size:
+        series_chunks = prefetched(series_chunks)
+    for series in series_chunks:
         yield _trajectory_chunk(series, 0, series["time"].shape[0], joints, source, file_joints, dialect)
 
 

@@ -153,10 +153,13 @@ def read_columnar_chunks(path, *, chunk_rows: int = CHUNK_SAMPLES, require_time:
             yield series
             first_row += rows
 
-    # More than one row group's worth: decoded a block ahead, on a thread of its own (see prefetched).
+    # More than one chunk's worth: decoded and cut into chunks a chunk ahead, on a thread of its own
+    # (see prefetched; the CSV reader's note on why the cutting is there too).
     rows = source.rows()
-    series_blocks = prefetched(blocks_series()) if rows is None or rows > chunk_rows else blocks_series()
-    for series in rechunked(series_blocks, chunk_rows):
+    series_chunks = rechunked(blocks_series(), chunk_rows)
+    if rows is None or rows > chunk_rows:
+        series_chunks = prefetched(series_chunks)
+    for series in series_chunks:
         yield _chunk(series, 0, len(series["time"]), joints, name, file_joints)
 
 
