@@ -101,7 +101,8 @@ def resume_garbage_collection() -> None:
     collector is never touched): the objects made so far are frozen out of later passes (they
     live as long as the process) and collection resumes, so a long run frees its cyclic garbage
     as before. Called once the start-up is over: when a command other than ``torques`` is chosen,
-    and after ``torques``' first chunk (its imports are then done)."""
+    after ``torques``' first chunk (its imports are then done), and before ``torques --retime``
+    time-parameterises its path (long work of its own, before any chunk)."""
     import gc
 
     global _COLLECTOR_PAUSED

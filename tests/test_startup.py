@@ -116,6 +116,7 @@ import rnecli.resources as resources
 resume = resources.resume_garbage_collection
 def watched():
     seen.setdefault("paused_until_resumed", not gc.isenabled())
+    seen.setdefault("first_resumed_by", sys._getframe(1).f_code.co_name)
     resume()
 resources.resume_garbage_collection = watched
 import rnecli.run
@@ -126,17 +127,23 @@ main()
 """
 
 
-@pytest.mark.parametrize("command", ["torques", "info"])
+@pytest.mark.parametrize("command", ["torques", "torques --retime", "info"])
 def test_the_collector_pauses_for_start_up_only(tmp_path, command):
     """The console command runs its start-up with the cyclic collector off, and turns it back on
-    (the start-up's objects frozen) after torques' first chunk, or when another command is chosen."""
-    args = ([command, SAMPLE_DATA / "arm7.urdf", SAMPLE_DATA / "arm7_trajectory.csv", "-o", tmp_path / "out.csv",
-             "-q"] if command == "torques" else [command, SAMPLE_DATA / "arm7.urdf"])
+    (the start-up's objects frozen) after torques' first chunk, before torques --retime retimes its
+    path, or when another command is chosen."""
+    robot = SAMPLE_DATA / "arm7.urdf"
+    args = {"torques": ["torques", robot, SAMPLE_DATA / "arm7_trajectory.csv", "-o", tmp_path / "out.csv", "-q"],
+            "torques --retime": ["torques", robot, SAMPLE_DATA / "arm7_path.csv", "--retime",
+                                 "--acceleration-limit", "10", "-o", tmp_path / "out.csv", "-q"],
+            "info": ["info", robot]}[command]
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
     result = subprocess.run([sys.executable, "-c", GC_PROBE, *map(str, args)], env=env, capture_output=True,
                             text=True, check=True)
     seen = json.loads(result.stdout.strip().splitlines()[-1])
-    assert seen == {"paused_until_resumed": True, "enabled_at_exit": True, "frozen": seen["frozen"]}
+    resumer = {"torques": "run_torques", "torques --retime": "torques", "info": "resolve_command"}[command]
+    assert seen == {"paused_until_resumed": True, "first_resumed_by": resumer, "enabled_at_exit": True,
+                    "frozen": seen["frozen"]}
     assert seen["frozen"] > 10_000  # the imports' objects, out of later collections
 
 

@@ -170,6 +170,9 @@ def torques(ctx, robot, trajectory, output, quiet, verbose, retime, **_):  # the
         if limits.changed:
             raise click.UsageError(f"{flag(limits.changed[0])} applies only with --retime")
     else:
+        from ..resources import resume_garbage_collection
+
+        resume_garbage_collection()  # the time parameterisation is long work of its own, before any chunk
         result = retime_path(model, trajectory, options, limits.settings())
         if not quiet:
             from .retime import print_retime_summary  # here: a run without --retime does not import `retime`
