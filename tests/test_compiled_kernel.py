@@ -357,7 +357,8 @@ def test_an_interrupted_run_leaves_no_compiler_running(cache, monkeypatch, tmp_p
 
 def test_auto_mode_uses_a_cached_library_for_a_long_call(cache, monkeypatch):
     """The choice is by a call's work (samples × kernel lines), not a block's: a long call in auto
-    mode runs on the cached library; a short one stays with numpy."""
+    mode runs on the cached library; a short one does not load it for itself, but runs on it once a
+    longer call of the process has loaded it (a long run's last, partial chunk), with the same bits."""
     model = load_robot(SAMPLE_DATA / "arm7.urdf")
     rng = np.random.default_rng(17)
     long_motion = _motion(rng, 40_000, model.n_joints)
@@ -371,5 +372,9 @@ def test_auto_mode_uses_a_cached_library_for_a_long_call(cache, monkeypatch):
     calls = [n for n in runs if n != compiled.CHECK_SAMPLES]  # not the self-check's
     assert calls == [40_000]  # one call over every block
     short = tuple(x[:100] for x in long_motion)
-    rnea(model, *short, wrenches=False)
-    assert [n for n in runs if n != compiled.CHECK_SAMPLES] == [40_000]
+    assert _bits_equal(rnea(model, *short, wrenches=False)[0], reference[0][:100])
+    assert [n for n in runs if n != compiled.CHECK_SAMPLES] == [40_000, 100]  # loaded: the short call too
+    compiled.forget()
+    runs.clear()
+    assert _bits_equal(rnea(model, *short, wrenches=False)[0], reference[0][:100])
+    assert runs == []  # nothing loaded in this process: a short call stays with numpy

@@ -17,7 +17,7 @@ samples and compares every output bit.
 **When** (environment variable ``RNECLI_KERNEL``):
 
 * ``auto`` (the default): a call with enough work (:data:`MIN_WORK`) uses the compiled kernel if one
-  is in the cache. If none is, and this process has worked the numpy kernel for :data:`COMPILE_WORK`
+  is in the cache, and once one is loaded every later call of the process uses it. If none is, and this process has worked the numpy kernel for :data:`COMPILE_WORK`
   sample-lines (a tenth of a second or so: long runs only), it is built in a background process while
   the numpy kernel goes on, and used from the next block once built and checked. Without a C
   compiler (``$CC``, else ``cc`` on the PATH), with ``RNECLI_NO_CACHE`` set, or when the build fails:
@@ -442,11 +442,15 @@ def prepare(kernel: Kernel, samples: int) -> None:
 def ready(kernel: Kernel, samples: int) -> Native | None:
     """The compiled form of ``kernel`` to run a call of ``samples`` samples with, or None (numpy)."""
     chosen = mode()
-    if chosen == "numpy" or (chosen == "auto" and samples * kernel.n_lines < MIN_WORK) or samples == 0:
+    if chosen == "numpy" or samples == 0:
         return None
     state = _states.get(kernel.source)
     if state is not None and state.loaded is not None:
+        # Loaded already (this run's earlier calls): any call is sooner in it, however short. (A
+        # long run's last, partial chunk went to the numpy kernel, ~35 ms for 17 000 samples here.)
         return state.loaded
+    if chosen == "auto" and samples * kernel.n_lines < MIN_WORK:
+        return None  # a short call does not load or build a library for itself
     if not native.available():
         return None
     state = _state(kernel)
