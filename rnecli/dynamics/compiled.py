@@ -17,9 +17,10 @@ samples and compares every output bit.
 **When** (environment variable ``RNECLI_KERNEL``):
 
 * ``auto`` (the default): a call with enough work (:data:`MIN_WORK`) uses the compiled kernel if one
-  is in the cache, and once one is loaded every later call of the process uses it. If none is, and this process has worked the numpy kernel for :data:`COMPILE_WORK`
-  sample-lines (a tenth of a second or so: long runs only), it is built in a background process while
-  the numpy kernel goes on, and used from the next block once built and checked. Without a C
+  is in the cache, and once one is loaded every later call of the process uses it. If none is, and
+  this process has worked the numpy kernel for :data:`COMPILE_WORK` sample-lines (a tenth of a
+  second or so: long runs only), it is built in a background process while the numpy kernel goes
+  on, and used from the next block once built and checked. Without a C
   compiler (``$CC``, else ``cc`` on the PATH), with ``RNECLI_NO_CACHE`` set, or when the build fails:
   the numpy kernel, silently — the results are the same.
 * ``numpy``: never compiled.
