@@ -37,16 +37,18 @@ from typing import Callable, Sequence
 import numpy as np
 
 #: Binary exponents (biased, 0 … 2047) of the doubles whose polars text may differ from the
-#: reference: 2^-21 ≤ |x| < 2^-15, 2^33 ≤ |x| < 2^55, and NaN/±inf (all-ones exponent).
+#: reference, as [start, stop) bands: 2^-21 ≤ |x| < 2^-15 and 2^33 ≤ |x| < 2^55; and NaN/±inf
+#: (the all-ones exponent).
+_BANDS = ((1023 - 21, 1023 - 15), (1023 + 33, 1023 + 55))
+_NOT_FINITE = 2047
 _SUSPECT_EXPONENTS = np.zeros(2048, dtype=bool)
-_SUSPECT_EXPONENTS[1023 - 21:1023 - 15] = True
-_SUSPECT_EXPONENTS[1023 + 33:1023 + 55] = True
-_SUSPECT_EXPONENTS[2047] = True
-#: The same bands on a double's top 16 bits without the sign (11 exponent bits, 4 mantissa bits), as
-#: (start, length) for one wrapping uint16 comparison each, and the all-ones exponent's start.
-_LOW_BAND = (np.uint16((1023 - 21) << 4), np.uint16(6 << 4))
-_HIGH_BAND = (np.uint16((1023 + 33) << 4), np.uint16(22 << 4))
-_NOT_FINITE = np.uint16(2047 << 4)
+for _start, _stop in _BANDS:
+    _SUSPECT_EXPONENTS[_start:_stop] = True
+_SUSPECT_EXPONENTS[_NOT_FINITE] = True
+#: The same on a double's top 16 bits without the sign (11 exponent bits, 4 mantissa bits): each
+#: band as (start, length) for one wrapping uint16 comparison, and the all-ones exponent's start.
+_TOP16_BANDS = tuple((np.uint16(start << 4), np.uint16((stop - start) << 4)) for start, stop in _BANDS)
+_TOP16_NOT_FINITE = np.uint16(_NOT_FINITE << 4)
 
 _lock = threading.Lock()
 _formatter: Callable | None | bool = False  # False: not looked for yet; None: polars absent or disagrees
@@ -61,9 +63,9 @@ def suspect_cells(values: np.ndarray) -> np.ndarray:
     # a 65 536-entry table, as before, cast every index to int64 and gathered (1.6× as long here).
     # Unsigned differences wrap, so `top - start < length` tests start ≤ top < start + length.
     top = values.view(np.uint16)[3::4] & np.uint16(0x7FFF)
-    suspect = (top - _LOW_BAND[0]) < _LOW_BAND[1]
-    suspect |= (top - _HIGH_BAND[0]) < _HIGH_BAND[1]
-    suspect |= top >= _NOT_FINITE
+    suspect = top >= _TOP16_NOT_FINITE
+    for start, length in _TOP16_BANDS:
+        suspect |= (top - start) < length
     return suspect
 
 
