@@ -56,7 +56,18 @@ def test_results_equal_the_csv_bit_for_bit_with_metadata_inside(tmp_path, suffix
     assert inside == sidecar
     assert not (tmp_path / f"out{suffix}.meta.json").exists()  # the metadata is in the file
     if suffix == ".parquet":  # one row group per chunk: written as it streams
-        assert pq.ParquetFile(out).metadata.num_row_groups == -(-2501 // 300)
+        metadata = pq.ParquetFile(out).metadata
+        assert metadata.num_row_groups == -(-2501 // 300)
+        # Each row group's time range is in its statistics (what a reader's time filter skips by).
+        time = table_of(out).column("time").to_numpy()
+        first = 0
+        for k in range(metadata.num_row_groups):
+            group = metadata.row_group(k)
+            stats = group.column(0).statistics
+            assert group.column(0).path_in_schema == "time" and stats.has_min_max
+            assert (stats.min, stats.max) == (time[first], time[first + group.num_rows - 1])
+            first += group.num_rows
+        assert first == len(time)
 
 
 @pytest.mark.parametrize("suffix", [".parquet", ".feather"])

@@ -224,9 +224,13 @@ class ColumnarResultWriter:
                 import pyarrow.parquet as pq
 
                 # No dictionary encoding: measured float columns almost never repeat, and trying it
-                # first made writing ~6× slower (pyarrow's default) for a larger file.
+                # first made writing ~6× slower (pyarrow's default) for a larger file. Min/max
+                # statistics for ``time`` only: a reader skips row groups by time (DuckDB, polars,
+                # pyarrow filters), while the other columns' statistics were 60 % of the writer's own
+                # time (0.24 of 0.39 s for a 1e6-sample result) and serve no such query.
+                statistics = ["time"] if "time" in self.columns else False
                 self._writer = pq.ParquetWriter(handle, self._schema, compression=self.compression,
-                                                use_dictionary=False)
+                                                use_dictionary=False, write_statistics=statistics)
             else:
                 options = pa.ipc.IpcWriteOptions(compression=None if self.compression == "none" else self.compression)
                 self._writer = pa.ipc.new_file(handle, self._schema, options=options)
