@@ -110,7 +110,10 @@ def check_finite(values: np.ndarray, names: Sequence[str], source: str | None, q
     """Raise :class:`InputError` naming the first row and column that holds NaN or infinity.
     The column is ``<quantity>/<name>``, or ``name`` itself when ``quantity`` is None (the file's
     own header)."""
-    bad = np.argwhere(~np.isfinite(values))
+    finite = np.isfinite(values)
+    if finite.all():  # the common case, without the scan for where (argwhere was 5 % of a CSV reader's time)
+        return
+    bad = np.argwhere(~finite)
     if bad.size:
         row, col = bad[0]
         column = names[col] if quantity is None else f"{quantity}/{names[col]}"
