@@ -5,7 +5,13 @@ derivatives are estimated as a logged trajectory's would be) as CSV and as Parqu
 ``rnecli torques arm7.urdf in.<ext> -o out.<ext> -q`` in fresh processes (imports included),
 interleaved CSV / Parquet repeat by repeat (the machine's noise hits both alike), with each run's
 peak RSS (os.wait4). Prints per-format medians, the ratio, and checks that the two outputs hold
-the same float64 values bit for bit. Usage::
+the same float64 values bit for bit.
+
+A third job, interleaved with them, is the floor of any Parquet → Parquet run here: pyarrow alone
+reading ``in.parquet`` and writing 29 float64 columns of the same length (time and the 7 positions
+four times over: the values do not change the cost of plain, uncompressed pages), in row groups,
+uncompressed, no dictionary, statistics for ``time`` only, as rnecli writes them; no dynamics, no
+checks, no metadata, no click. Usage::
 
     python bench/parquet.py                       # 1,000,000 samples, 3 repeats
     python bench/parquet.py --samples 2000000 --wrenches --repeats 1
@@ -48,6 +54,23 @@ def build_inputs(folder: Path, samples: int) -> tuple[Path, Path]:
     return csv_path, parquet_path
 
 
+PYARROW_JOB = """
+import sys
+import pyarrow as pa, pyarrow.parquet as pq
+source, target = sys.argv[1:3]
+schema = None
+for batch in pq.ParquetFile(source, memory_map=True).iter_batches(batch_size=131072):
+    time, positions = batch.column(0), [batch.column(k) for k in range(1, batch.num_columns)]
+    columns = [time] + positions * 4  # 29 columns: time and 4 x 7, the size of rnecli's result
+    if schema is None:
+        schema = pa.schema([("time", pa.float64())] + [(f"c{k}", pa.float64()) for k in range(len(columns) - 1)])
+        writer = pq.ParquetWriter(target, schema, compression="none", use_dictionary=False,
+                                  write_statistics=["time"])
+    writer.write_batch(pa.RecordBatch.from_arrays(columns, schema=schema), row_group_size=batch.num_rows)
+writer.close()
+"""
+
+
 def timed(command: list[str]) -> tuple[float, float]:
     """(wall s, peak RSS MB) of one run of ``command``."""
     started = time.perf_counter()
@@ -85,18 +108,28 @@ def main() -> None:
         print(f"{args.samples} samples: in.csv {csv_in.stat().st_size / 1e6:.0f} MB, in.parquet "
               f"{parquet_in.stat().st_size / 1e6:.0f} MB")
         extra = ["--wrenches"] if args.wrenches else []
-        runs: dict[str, list] = {"csv": [], "parquet": []}
+        jobs = {kind: [rnecli, "torques", str(ROBOT), str(source), "-o", str(folder / f"out.{kind}"), "-q", *extra]
+                for kind, source in (("csv", csv_in), ("parquet", parquet_in))}
+        timed(jobs["parquet"])  # warm: the model cache
+        jobs["pyarrow"] = [sys.executable, "-c", PYARROW_JOB, str(parquet_in), str(folder / "floor.parquet")]
+        outputs = {"csv": folder / "out.csv", "parquet": folder / "out.parquet", "pyarrow": folder / "floor.parquet"}
+        runs: dict[str, list] = {kind: [] for kind in jobs}
         for _ in range(args.repeats):
-            for kind, source in (("csv", csv_in), ("parquet", parquet_in)):
-                runs[kind].append(timed([rnecli, "torques", str(ROBOT), str(source), "-o",
-                                         str(folder / f"out.{kind}"), "-q", *extra]))
+            for kind, command in jobs.items():
+                # A fresh output for every job (removed just before it runs): writing into page-cache
+                # pages just freed is far faster on this VM than into new ones (bench/csv_pipeline.py).
+                outputs[kind].unlink(missing_ok=True)
+                runs[kind].append(timed(command))
+        labels = {"csv": "rnecli CSV → CSV", "parquet": "rnecli Parquet → Parquet", "pyarrow": "pyarrow alone (floor)"}
         for kind, values in runs.items():
             times, rss = zip(*values)
-            print(f"{kind:8s} → {kind:8s} median {statistics.median(times):6.2f} s (runs: "
+            print(f"{labels[kind]:26s} median {statistics.median(times):6.2f} s (runs: "
                   f"{', '.join(f'{t:.2f}' for t in times)}), peak RSS {max(rss):.0f} MB, output "
-                  f"{(folder / f'out.{kind}').stat().st_size / 1e6:.0f} MB")
-        ratio = statistics.median(t for t, _ in runs["csv"]) / statistics.median(t for t, _ in runs["parquet"])
-        print(f"Parquet → Parquet is {ratio:.2f}× faster than CSV → CSV; same values bit for bit: "
+                  f"{outputs[kind].stat().st_size / 1e6:.0f} MB")
+        median = {kind: statistics.median(t for t, _ in values) for kind, values in runs.items()}
+        print(f"Parquet → Parquet is {median['csv'] / median['parquet']:.2f}× faster than CSV → CSV (target ≥ 5×: "
+              f"≤ {median['csv'] / 5:.2f} s); pyarrow alone reading and writing the same files takes "
+              f"{median['pyarrow'] / median['parquet']:.2f}× rnecli's Parquet run; same values bit for bit: "
               f"{same_values(folder / 'out.csv', folder / 'out.parquet')}")
 
 
