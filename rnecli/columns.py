@@ -65,3 +65,34 @@ def column_sums(values: np.ndarray) -> np.ndarray:
     if values.ndim == 2 and values.shape[1] >= 2 and values.dtype == np.float64 and _einsum_sums_in_row_order():
         return np.einsum("ij->j", values)
     return values.sum(axis=0)
+
+
+#: Rows per block of :func:`to_columns` and :func:`from_columns`: a block of a (T, n) series
+#: (4096 × n doubles, 229 kB for 7 joints) stays in the CPU's cache while each of its n columns is
+#: copied, where a column at a time over the whole series reads (or writes) every cache line of it
+#: n times. Measured on (65 536, 7): 0.39 against 0.84 ms to columns, 0.69 against 1.21 ms from them.
+TRANSPOSE_BLOCK = 4096
+
+
+def to_columns(values: np.ndarray) -> np.ndarray:
+    """The columns of a (T, n) series as one C-contiguous (n, T) array: ``values.T.copy()``, the same
+    values (a copy), made a block of rows at a time (see :data:`TRANSPOSE_BLOCK`)."""
+    values = np.asarray(values, float)
+    T = values.shape[0]
+    if values.ndim != 2 or T <= TRANSPOSE_BLOCK:
+        return values.T.copy()
+    out = np.empty((values.shape[1], T))
+    for start in range(0, T, TRANSPOSE_BLOCK):
+        out[:, start:start + TRANSPOSE_BLOCK] = values[start:start + TRANSPOSE_BLOCK].T
+    return out
+
+
+def from_columns(columns, out: np.ndarray) -> np.ndarray:
+    """Fill the (T, n) series ``out`` with ``columns`` (n arrays of T values), a block of rows at a
+    time (see :data:`TRANSPOSE_BLOCK`); returns ``out``."""
+    T = out.shape[0]
+    for start in range(0, T, TRANSPOSE_BLOCK):
+        stop = start + TRANSPOSE_BLOCK
+        for k, column in enumerate(columns):
+            out[start:stop, k] = column[start:stop]
+    return out

@@ -18,7 +18,7 @@ from rnecli.analysis import accumulate
 from rnecli.dynamics import inverse, inverse_dynamics
 
 from rnecli.analysis.accumulate import SUB_BLOCK, ReportAccumulator
-from rnecli.columns import WIDE_ROW_SAMPLES, scale_columns
+from rnecli.columns import TRANSPOSE_BLOCK, WIDE_ROW_SAMPLES, from_columns, scale_columns, to_columns
 from rnecli.dynamics import InverseDynamicsResult
 from rnecli.dynamics.inverse import coulomb_shape, friction_torque
 from rnecli.loaders import load_robot
@@ -122,6 +122,20 @@ def test_scale_columns_is_broadcasting(rows):
         assert scale_columns(strided, coefficients).tobytes() == expected.tobytes()
         out = values.copy()
         assert scale_columns(out, coefficients, out=out).tobytes() == expected.tobytes()
+
+
+@pytest.mark.parametrize("rows", [0, 1, TRANSPOSE_BLOCK, TRANSPOSE_BLOCK + 1, 3 * TRANSPOSE_BLOCK + 17])
+@pytest.mark.parametrize("width", [0, 1, 7, 42])
+def test_blocked_transposes_are_copies(rows, width):
+    rng = np.random.default_rng(rows + width)
+    values = rng.normal(size=(rows, width))
+    values[::5] = np.nan  # copies keep every bit pattern
+    values[1::7] = -0.0
+    columns = to_columns(values)
+    assert columns.flags.c_contiguous and columns.tobytes() == values.T.copy().tobytes()
+    assert to_columns(values[::2]).tobytes() == values[::2].T.copy().tobytes()  # strided rows too
+    out = np.empty((rows, width))
+    assert from_columns(list(columns), out) is out and out.tobytes() == values.tobytes()
 
 
 def test_friction_is_its_definition():

@@ -17,6 +17,7 @@ from typing import IO, TYPE_CHECKING, Iterator
 
 import numpy as np
 
+from ..columns import to_columns
 from ..defaults import CHUNK_SAMPLES
 from ..errors import InputError
 from ..trajectory import BASE_FIELDS, Trajectory
@@ -564,11 +565,11 @@ def result_arrays(chunk, quantities, *, wrenches=False, scalars=(), absolute_tim
         time = np.asarray(chunk["time_ns"]) / 1e9
     arrays = [np.ascontiguousarray(time, dtype=float)]
     for quantity in quantities:
-        arrays += list(np.asarray(chunk[quantity], dtype=float).T.copy())
+        arrays += list(to_columns(chunk[quantity]))
     if wrenches:
         for kind in ("force", "moment"):
             values = np.asarray(chunk[kind], dtype=float)
-            arrays += list(values.reshape(values.shape[0], -1).T.copy())
+            arrays += list(to_columns(values.reshape(values.shape[0], -1)))
     arrays += [np.ascontiguousarray(chunk[name], dtype=float) for name in scalars]
     return arrays
 

@@ -13,6 +13,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
+from ..columns import from_columns
 from ..errors import InputError
 from ..trajectory import BASE_FIELDS, check_finite, check_time
 
@@ -26,9 +27,9 @@ def joint_series(column: Callable, rows: int, joints, layout, present, source, f
     series = {}
     for quantity in QUANTITIES:
         if quantity == "position" or present[quantity]:
-            values = np.empty((rows, len(joints)))  # (T, 0) when the file has none of the joints wanted
-            for k, joint in enumerate(joints):
-                values[:, k] = column(layout[quantity][joint], first_row)
+            # (T, 0) when the file has none of the joints wanted
+            values = from_columns([column(layout[quantity][joint], first_row) for joint in joints],
+                                  np.empty((rows, len(joints))))
             check_finite(values, [layout[quantity][j] for j in joints], source, None, first_row=first_row)
             series[quantity] = values
     return series
