@@ -118,7 +118,7 @@ def base_and_load_series(column, rows: int, base, loads, source, first_row) -> d
 
     series: dict = {}
     for field, group in base.items():
-        values = np.column_stack([column(c, first_row) for c in group])
+        values = from_columns([column(c, first_row) for c in group], np.empty((rows, len(group))))
         check_finite(values, group, source, None, first_row=first_row)
         if field == "orientation":
             values, deviation = rotations.normalised(values)
@@ -130,10 +130,9 @@ def base_and_load_series(column, rows: int, base, loads, source, first_row) -> d
             series["quaternion_deviation"] = np.full(rows, float(deviation[worst]))
         series[f"base_{field}"] = values
     for link, group in loads.items():
-        values = np.zeros((rows, 6))
-        for k, name in enumerate(group):
-            if name is not None:
-                values[:, k] = column(name, first_row)
+        zero = np.zeros(rows)  # a force or moment group the file does not give
+        values = from_columns([zero if name is None else column(name, first_row) for name in group],
+                              np.empty((rows, 6)))
         check_finite(values, [c or "" for c in group], source, None, first_row=first_row)
         series[f"load:{link}"] = values
     return series
